@@ -104,7 +104,7 @@ def time_formulation(sim: Simulation, rec: list[dict[str, Any]], name: str,
             kin.append(t1 - t0)
             total.append(t2 - t0)
     n = len(total)
-    return dict(formulation=name, solver=cfg.solver if cfg.kind == "qp" else "pinv", steps=n,
+    return dict(formulation=name, solver=cfg.solver_label, steps=n,
                 kin=_stats(kin), build=_stats(build), solve=_stats(solve), total=_stats(total),
                 active_fraction=active / n, failures=failed)
 

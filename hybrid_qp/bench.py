@@ -292,7 +292,7 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
             raise ScenarioError(f"formulation {fc.name!r} ({rp}) is listed twice "
                                 f"(also {seen_fo[fc.name]})", src, fld, spec)
         seen_fo[fc.name] = str(rp)
-        formulations.append((fc.name, str(rp), fc.solver if fc.kind == "qp" else "pinv"))
+        formulations.append((fc.name, str(rp), fc.solver_label))
 
     return BenchConfig(name=name, scenarios=tuple(scenarios),
                        formulations=tuple(formulations), duration=duration, jobs=jobs,
@@ -668,9 +668,9 @@ def splice_results_md(path: str | Path, name: str, section: str, body: str) -> P
 # --------------------------------------------------------------------------- workers
 def _default_run(scenario: str, formulation: str, out_dir: Path, *, duration: float | None,
                  progress: bool) -> Any:
-    from hybrid_qp.sim.runner import run
+    from hybrid_qp.experiment import run_experiment
 
-    return run(scenario, formulation, out_dir, duration=duration, progress=progress)
+    return run_experiment(scenario, formulation, out_dir, duration=duration, progress=progress)
 
 
 @dataclass(frozen=True)

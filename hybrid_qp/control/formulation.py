@@ -95,6 +95,11 @@ class FormulationConfig:
     fallback: str = "pinv"
     source: str = "<dict>"
 
+    @property
+    def solver_label(self) -> str:
+        """The solver a run reports: the backend name for ``qp``, else the formulation kind."""
+        return self.solver if self.kind == "qp" else self.kind
+
     def K_matrix(self, n_a: int) -> np.ndarray:
         """``K_act`` as an (n_a, n_a) matrix, validated against the model's n_a."""
         K = self.K_act

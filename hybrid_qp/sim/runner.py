@@ -14,7 +14,6 @@ import csv
 import datetime as _dt
 import os
 import shutil
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from hybrid_qp.control.base import Controller, ControlProblem, StepResult
 from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.exceptions import ScenarioError
 from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
+from hybrid_qp.progress import ProgressBar
 from hybrid_qp.report.rundir import write_json_atomic
 from hybrid_qp.robot.description import load_description
 from hybrid_qp.robot.model import KinematicsModel
@@ -63,31 +63,6 @@ class RunSummary:
     steps: int
     wall_time: float
     metrics: dict[str, Any]
-
-
-class _Progress:
-    def __init__(self, total: int, enabled: bool, label: str) -> None:
-        self.total, self.enabled, self.label = total, enabled, label
-        self.last = -1.0
-        self.t0 = time.perf_counter()
-        self.tty = sys.stderr.isatty()
-
-    def update(self, k: int, extra: str = "") -> None:
-        if not self.enabled:
-            return
-        frac = (k + 1) / self.total
-        if frac - self.last < (0.01 if self.tty else 0.1) and k + 1 < self.total:
-            return
-        self.last = frac
-        n = int(30 * frac)
-        el = time.perf_counter() - self.t0
-        eta = el / frac - el if frac > 0 else 0.0
-        head = "\r" if self.tty else ""
-        sys.stderr.write(f"{head}{self.label} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f}% "
-                         f"{el:6.1f}s eta {eta:6.1f}s {extra:<24}")
-        if k + 1 >= self.total or not self.tty:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 class Simulation:
@@ -167,7 +142,7 @@ class Simulation:
                               start_angle=sc.path.start_angle, track_width=self.track_width),
                     gait_order=list(sc.gait.order), gait_cycle=sc.gait.cycle,
                     terrain=sc.terrain_spec, faults=sc.faults.as_dict(),
-                    solver=self.formulation.solver if self.formulation.kind == "qp" else "pinv",
+                    solver=self.formulation.solver_label,
                     **extra)
 
     # ------------------------------------------------------------------ one step
@@ -210,7 +185,7 @@ class Simulation:
         wall0 = time.perf_counter()
         status = "completed"
         k = 0
-        bar = _Progress(n_steps, progress, f"{sc.name}/{self.formulation.name}")
+        bar = ProgressBar(n_steps, progress, f"{sc.name}/{self.formulation.name}")
         m = self.model
         legs = m.legs
         try:
