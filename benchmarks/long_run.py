@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.control import load_formulation
-from hybrid_qp.report.rundir import load_run, write_json_atomic
+from hybrid_qp.metrics import write_metrics
+from hybrid_qp.rundir import load_run
 from hybrid_qp.sim.path import CirclePath
 from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import load_scenario
@@ -75,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     sim = Simulation(sc, load_formulation(args.formulation))
     rss0 = rss_mb()
     res = sim.run(Path(args.out) / "run", duration=args.laps * sc.path.period, progress=True)
+    write_metrics(res.out_dir)
     rss1 = rss_mb()
     laps = per_lap(res.out_dir, sc.path.period)
     result = dict(scenario=sc.name, formulation=args.formulation, laps=args.laps,

@@ -34,12 +34,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from hybrid_qp.atomic import write_text_atomic
+from hybrid_qp.atomic import write_json_atomic, write_text_atomic
 from hybrid_qp.control import load_formulation, make_controller
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.qp import QPController
 from hybrid_qp.partition import PartitionedSystem
-from hybrid_qp.report.rundir import write_json_atomic
 from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import load_scenario
 

@@ -41,7 +41,7 @@ def _cmd_analyze(a: argparse.Namespace) -> int:
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
-    from hybrid_qp.sim.runner import cli_run
+    from hybrid_qp.experiment import cli_run
 
     return cli_run(a)
 

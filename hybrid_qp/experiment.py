@@ -7,16 +7,19 @@ of both, runs one scenario x formulation and measures it.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hybrid_qp.control.formulation import FormulationConfig
+from hybrid_qp.atomic import write_json_atomic
+from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.metrics import write_metrics
+from hybrid_qp.rundir import METRICS_JSON
 from hybrid_qp.sim.runner import run
-from hybrid_qp.sim.scenario import Scenario
+from hybrid_qp.sim.scenario import Scenario, load_scenario
 
-__all__ = ["ExperimentResult", "run_experiment"]
+__all__ = ["ExperimentResult", "run_experiment", "cli_run"]
 
 
 @dataclass
@@ -40,5 +43,30 @@ def run_experiment(scenario: str | Path | Scenario,
     ``{"metrics_error": "..."}`` in ``metrics.json`` and in the returned metrics.
     """
     res = run(scenario, formulation, out_dir, duration=duration, progress=progress)
-    metrics = write_metrics(res.out_dir)
+    try:
+        metrics = write_metrics(res.out_dir)
+    except Exception as exc:  # noqa: BLE001 - a metrics bug must not lose a finished run
+        metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
+        write_json_atomic(res.out_dir / METRICS_JSON, metrics)
     return ExperimentResult(res.out_dir, res.status, res.steps, res.wall_time, metrics)
+
+
+def cli_run(args: argparse.Namespace) -> int:
+    """``hybrid-qp run --scenario S --formulation F --out DIR``."""
+    sc = load_scenario(args.scenario)
+    fc = load_formulation(args.formulation)
+    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{fc.name}"
+    res = run_experiment(sc, fc, out, duration=args.duration, progress=not args.no_progress)
+    mt = res.metrics
+    print(f"{sc.name} / {fc.name}: {res.status}, {res.steps} steps in {res.wall_time:.1f} s "
+          f"-> {res.out_dir}")
+    keys = ["circle_fraction", "path_error_max_m", "path_error_rms_m", "max_roll_deg",
+            "max_pitch_deg", "min_margin", "limit_violation_steps", "max_contact_residual_m",
+            "time_walking_s", "mean_cycle_s", "solver_failures", "fallback_steps",
+            "step_time_median_s", "step_time_p99_s", "real_time_factor"]
+    for key in keys:
+        if key in mt:
+            v = mt[key]
+            print(f"  {key:<22} {v:.4g}" if isinstance(v, float) else f"  {key:<22} {v}")
+    return 0 if res.status == "completed" else 1
+

@@ -3,7 +3,7 @@
 Definitions (all SI; angles in [rad] unless a key says ``_deg``):
 
 * **Row intervals.** Row ``k`` is the control step over ``(t[k] - dt, t[k]]`` and the
-  state at its end (:mod:`hybrid_qp.report.rundir`). Time in a mode is the sum of its rows'
+  state at its end (:mod:`hybrid_qp.rundir`). Time in a mode is the sum of its rows'
   interval lengths, so the modes add up to ``duration_s = t[-1] - t[0] + dt``.
 * **Path error.** The reference circle (centre ``c``, radius ``r``, direction ``d = +1``
   counter-clockwise) defines one circle per side of the robot, of radius
@@ -49,13 +49,14 @@ from typing import Any
 
 import numpy as np
 
+from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.exceptions import HybridQPError
-from hybrid_qp.report.rundir import METRICS_JSON, RunData, load_run, write_json_atomic
+from hybrid_qp.rundir import METRICS_JSON, RunData, load_run
+from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 
 __all__ = [
     "Cycle",
     "OK_STATUSES",
-    "LIMIT_TOL",
     "compute_metrics",
     "write_metrics",
     "walking_periods",
@@ -64,10 +65,6 @@ __all__ = [
     "path_errors",
     "solver_ok",
 ]
-
-#: Joint-limit excess [rad or m] below which the independent limit check counts no
-#: violation: integrators land on a limit with round-off (about 1e-7 rad seen).
-LIMIT_TOL = 1e-6
 
 #: Statuses counted as a successful solve besides those starting with "solved".
 OK_STATUSES: frozenset[str] = frozenset({"ok", "optimal", "success", "succeeded"})
@@ -234,7 +231,8 @@ def _num(info: dict[str, Any], key: str) -> float | None:
 
 
 def _joint_limit_check(run: RunData) -> tuple[int | None, float | None]:
-    """Rows with a joint more than :data:`LIMIT_TOL` outside its limits, and the worst excess.
+    """Rows with a joint more than :data:`~hybrid_qp.tolerances.LOGGED_LIMIT_TOL` beyond its
+    limits, and the worst excess.
 
     An independent check of the runner's own ``limit_violations`` column, from ``q`` and
     the limits of ``run.json["robot"]``; the worst excess is reported even below the
@@ -266,7 +264,7 @@ def _joint_limit_check(run: RunData) -> tuple[int | None, float | None]:
     excess = np.maximum(np.asarray(lo) - q, q - np.asarray(hi))
     excess = np.where(np.isfinite(excess), excess, -np.inf)
     worst_row = excess.max(axis=1)
-    return int(np.sum(worst_row > LIMIT_TOL)), float(max(worst_row.max(), 0.0))
+    return int(np.sum(worst_row > LOGGED_LIMIT_TOL)), float(max(worst_row.max(), 0.0))
 
 
 def compute_metrics(run: RunData) -> dict[str, Any]:

@@ -187,7 +187,8 @@ def export_qps(scenario: str | Path | Scenario, formulation: str | Path | Formul
     Raises:
         FormulationError: the formulation is not a QP one, or ``every < 1``.
     """
-    from hybrid_qp.report.rundir import write_json_atomic
+    from hybrid_qp.atomic import write_json_atomic
+    from hybrid_qp.metrics import write_metrics
     from hybrid_qp.sim.runner import Simulation
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -215,6 +216,7 @@ def export_qps(scenario: str | Path | Scenario, formulation: str | Path | Formul
     try:
         summary = sim.run(out / "run", duration=duration, progress=progress)
         status = summary.status
+        write_metrics(summary.out_dir)
     except Exception as exc:  # recorded in index.json (what was exported is kept), re-raised
         status = f"error:{type(exc).__name__}: {exc}"
         raise

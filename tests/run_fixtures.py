@@ -1,4 +1,4 @@
-"""A synthetic run directory in the runner's exact format, from the real SILO4 model.
+"""A synthetic run directory written by the runner's own writer, from the real SILO4 model.
 
 The body moves uniformly along the reference circle (centre ``CENTER``, radius 2.5 m,
 period 400 s, counter-clockwise, start angle -pi/2, heading along the tangent), the legs
@@ -25,6 +25,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from hybrid_qp.robot import KinematicsModel, load_description
+from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 
 CENTER = (0.0, 2.5)
 RADIUS = 2.5
@@ -86,7 +87,6 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
     model = silo4()
     legs = [li.limb.name for li in model.legs]
     run_dir = tmp_path / name
-    run_dir.mkdir(parents=True)
     n = int(round(duration / dt))
     k = np.arange(n + 1)
     t = k * dt
@@ -107,60 +107,48 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
               if walking_window else (n + 1, n + 1))
     window = (k1 - k0) * dt
 
-    header = (["t", "mode", "phase", "base_x", "base_y", "base_z", "roll", "pitch", "yaw"]
-              + [f"q:{j}" for j in model.joint_names])
-    for leg in legs:
-        header += [f"contact:{leg}", f"end_x:{leg}", f"end_y:{leg}", f"end_z:{leg}",
-                   f"des_x:{leg}", f"des_y:{leg}"]
-    header += ["margin", "Lambda_to", "force_angle", "status", "solver", "fallback",
-               "step_time", "solve_time", "eq_residual", "contact_residual",
-               "limit_violations", "limit_worst"]
-
-    def g(x: float) -> str:
-        return f"{x:.12g}"
-
-    with (run_dir / "timeseries.csv").open("w", encoding="utf-8", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(header)
-        for kk in range(1, n + 1):
-            # row kk: the step over (t[kk] - dt, t[kk]] and the state at t[kk]
-            walking = k0 < kk <= k1
-            q = q0.copy()
-            swing_leg = None
-            if walking:
-                s = int(math.floor((kk - 0.5 - k0) * dt / SWING))  # swing of the interval
-                if (s + 1) * SWING <= window + 1e-9:
-                    swing_leg = GAIT_ORDER[s % len(GAIT_ORDER)]
-                    u = min(max((kk - k0) * dt / SWING - s, 0.0), 1.0)  # at the state
-                    q[hip[swing_leg]] += LIFT * math.sin(math.pi * u)
-                phase = legs.index(swing_leg) if swing_leg else len(legs)
-            else:
-                phase = -1
-            T_world_B = pin.SE3(pin.rpy.rpyToMatrix(0.0, float(pitch[kk]), float(yaw[kk])),
-                                base[kk])
-            row = [g(t[kk]), "walking" if walking else "rolling", str(phase),
-                   *(g(v) for v in base[kk]), g(0.0), g(pitch[kk]), g(yaw[kk]),
-                   *(g(v) for v in q)]
-            for i, leg in enumerate(legs):
-                p = model.frame_pose(model.legs[i].end_frame, q, T_world_B).translation
-                d = p[:2] - np.asarray(CENTER)
-                des = np.asarray(CENTER) + radius_leg[leg] * d / np.linalg.norm(d)
-                row += ["0" if leg == swing_leg else "1", g(p[0]), g(p[1]), g(p[2]),
-                        g(des[0]), g(des[1])]
-            key = "rolling" if not walking else ("swing" if swing_leg else "stance")
-            margin = MARGIN[key]
-            if tip_window and tip_window[0] <= t[kk] < tip_window[1]:
-                margin = MARGIN["tip"]
-            fail = kk % FAIL_EVERY == FAIL_AT
-            st = ("max_iter_reached" if fail
-                  else "solved_inaccurate" if kk % FAIL_EVERY == INACCURATE_AT else "solved")
-            viol = LIMIT_ROWS[0] <= kk < LIMIT_ROWS[1]
-            stime = float(step_time(kk))
-            row += [g(margin), g(0.9 if walking else 0.5), g(FORCE_ANGLE[key]), st, "osqp",
-                    FALLBACK if fail else "", g(stime), g(0.5 * stime), g(1e-10),
-                    g(3e-4 if walking else 1e-4), "1" if viol else "0",
-                    g(LIMIT_WORST if viol else 0.0)]
-            w.writerow(row)
+    rows = []
+    for kk in range(1, n + 1):
+        # row kk: the step over (t[kk] - dt, t[kk]] and the state at t[kk]
+        walking = k0 < kk <= k1
+        q = q0.copy()
+        swing_leg = None
+        if walking:
+            s = int(math.floor((kk - 0.5 - k0) * dt / SWING))  # swing of the interval
+            if (s + 1) * SWING <= window + 1e-9:
+                swing_leg = GAIT_ORDER[s % len(GAIT_ORDER)]
+                u = min(max((kk - k0) * dt / SWING - s, 0.0), 1.0)  # at the state
+                q[hip[swing_leg]] += LIFT * math.sin(math.pi * u)
+            phase = legs.index(swing_leg) if swing_leg else len(legs)
+        else:
+            phase = -1
+        T_world_B = pin.SE3(pin.rpy.rpyToMatrix(0.0, float(pitch[kk]), float(yaw[kk])),
+                            base[kk])
+        ends, dess = [], []
+        for i in range(len(legs)):
+            p = model.frame_pose(model.legs[i].end_frame, q, T_world_B).translation
+            d = p[:2] - np.asarray(CENTER)
+            ends.append(p)
+            dess.append(np.asarray(CENTER) + radius_leg[legs[i]] * d / np.linalg.norm(d))
+        key = "rolling" if not walking else ("swing" if swing_leg else "stance")
+        margin = MARGIN[key]
+        if tip_window and tip_window[0] <= t[kk] < tip_window[1]:
+            margin = MARGIN["tip"]
+        fail = kk % FAIL_EVERY == FAIL_AT
+        st = ("max_iter_reached" if fail
+              else "solved_inaccurate" if kk % FAIL_EVERY == INACCURATE_AT else "solved")
+        viol = LIMIT_ROWS[0] <= kk < LIMIT_ROWS[1]
+        stime = float(step_time(kk))
+        rows.append(StepRecord(
+            t=float(t[kk]), mode="walking" if walking else "rolling", phase=phase,
+            base=base[kk], rpy=(0.0, float(pitch[kk]), float(yaw[kk])), q=q,
+            contact=[leg != swing_leg for leg in legs], end=ends, des=dess, margin=margin,
+            Lambda_to=0.9 if walking else 0.5, force_angle=FORCE_ANGLE[key], status=st,
+            solver="osqp", fallback=FALLBACK if fail else "", step_time=stime,
+            solve_time=0.5 * stime, eq_residual=1e-10,
+            contact_residual=3e-4 if walking else 1e-4, height_error=0.0, max_gap=0.0,
+            plant_converged=True, limit_violations=int(viol),
+            limit_worst=LIMIT_WORST if viol else 0.0))
 
     info = {
         "scenario": "synthetic",
@@ -180,8 +168,11 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
         "faults": {},
         "terrain": terrain if terrain is not None else {"kind": "flat"},
     }
-    (run_dir / "run.json").write_text(json.dumps(info, indent=2), encoding="utf-8")
-    return run_dir
+    writer = RunWriter(run_dir, RunHeader(tuple(model.joint_names), tuple(legs)), info,
+                       precise=True)
+    for rec in rows:
+        writer.append(rec)
+    return writer.close(info)
 
 
 def set_cells(run_dir: Path, column: str, values: dict[int, str]) -> None:

@@ -13,7 +13,7 @@ from run_fixtures import edit_info, make_synthetic_run
 from hybrid_qp.cli import main
 from hybrid_qp.exceptions import ConfigError, TerrainError
 from hybrid_qp.report.animate import animate_run, terrain_height_function
-from hybrid_qp.report.rundir import load_run
+from hybrid_qp.rundir import load_run
 
 BUMPS = [{"x": 0.4, "y": 0.2, "height": 0.15, "radius": 0.5},
          {"x": 1.2, "y": 0.9, "height": -0.05, "radius": 0.3}]

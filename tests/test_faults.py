@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from hybrid_qp.control import load_formulation
-from hybrid_qp.report.rundir import load_run
-from hybrid_qp.sim.runner import Simulation, run
+from hybrid_qp.experiment import run_experiment
+from hybrid_qp.rundir import load_run
+from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import FaultConfig, load_scenario
 
 
@@ -23,7 +24,7 @@ def _with_faults(name: str, duration: float, **faults) -> object:
 @pytest.mark.parametrize("kind", ["fail", "nan", "max_iter"])
 def test_qp_solver_faults_fall_back_and_are_counted(tmp_path, kind):
     sc = _with_faults("short_bump", 2.0, solver_rate=0.25, solver_kind=kind, seed=1)
-    res = run(sc, "qp_qpsolvers_daqp", tmp_path / kind, progress=False)
+    res = run_experiment(sc, "qp_qpsolvers_daqp", tmp_path / kind, progress=False)
     m = res.metrics
     assert res.status == "completed"
     assert 20 <= m["solver_failures"] <= 90  # ~25 % of 200 steps
@@ -37,7 +38,7 @@ def test_qp_solver_faults_fall_back_and_are_counted(tmp_path, kind):
 
 def test_pinv_solver_faults_stop_safely_and_continue(tmp_path):
     sc = _with_faults("short_bump", 2.0, solver_rate=0.2, solver_kind="nan", seed=2)
-    res = run(sc, "paper_pinv", tmp_path / "pinv", progress=False)
+    res = run_experiment(sc, "paper_pinv", tmp_path / "pinv", progress=False)
     assert res.status == "completed"
     assert res.metrics["solver_failures"] > 10
     assert res.metrics["fallback_steps"] == res.metrics["solver_failures"]
@@ -73,7 +74,7 @@ def test_nan_command_stops_the_run_with_a_status_and_keeps_the_files(tmp_path):
                          ids=["imu", "slip", "stuck"])
 def test_plant_faults_are_survived(tmp_path, faults):
     sc = _with_faults("short_bump", 3.0, **faults)
-    res = run(sc, "qp_qpsolvers_daqp", tmp_path / "f", progress=False)
+    res = run_experiment(sc, "qp_qpsolvers_daqp", tmp_path / "f", progress=False)
     assert res.status == "completed"
     assert res.metrics["path_error_max_m"] < 0.1
     assert res.metrics["min_margin"] > 0.0

@@ -1,4 +1,4 @@
-"""Run-directory reading (hybrid_qp.report.rundir) and per-run metrics (hybrid_qp.metrics).
+"""Run-directory reading (hybrid_qp.rundir) and per-run metrics (hybrid_qp.metrics).
 
 The synthetic run of ``run_fixtures`` has known values: the body runs exactly on the
 reference circle with the legs at q0, so the radial error of each leg-end in contact is a
@@ -30,6 +30,7 @@ from run_fixtures import (
     step_time,
 )
 
+from hybrid_qp.atomic import jsonable, write_json_atomic
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import (
     LIMIT_TOL,
@@ -38,15 +39,8 @@ from hybrid_qp.metrics import (
     walking_cycles,
     write_metrics,
 )
-from hybrid_qp.report.rundir import (
-    RunData,
-    base_pose,
-    jsonable,
-    limb_points,
-    load_run,
-    load_run_model,
-    write_json_atomic,
-)
+from hybrid_qp.report.poses import base_pose, limb_points, load_run_model
+from hybrid_qp.rundir import RunData, load_run
 
 DURATION, DT = 20.0, 0.01
 N_ROWS = 2000  # steps k = 1..2000, t = k dt; data row i is step k = i + 1

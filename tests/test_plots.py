@@ -12,7 +12,7 @@ from run_fixtures import make_synthetic_run
 from hybrid_qp.cli import main
 from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.report.plots import FIGURES, decimate, make_figures, run_labels
-from hybrid_qp.report.rundir import load_run
+from hybrid_qp.rundir import load_run
 
 ALL = list(FIGURES)
 NEED_CYCLE = ["fig4_leg2_cycle.png", "fig5_cycle_traces.png"]

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from hybrid_qp.control import load_formulation
-from hybrid_qp.report.rundir import load_run
-from hybrid_qp.sim.runner import Simulation, run
+from hybrid_qp.experiment import run_experiment
+from hybrid_qp.rundir import load_run
+from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
@@ -19,7 +20,7 @@ from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 def short_runs(tmp_path_factory):
     """short_bump (20 s: rolling, one bump, walking, rolling again) with both formulations."""
     out = tmp_path_factory.mktemp("runs")
-    return {f: run("short_bump", f, out / f, progress=False)
+    return {f: run_experiment("short_bump", f, out / f, progress=False)
             for f in ("paper_pinv", "qp_qpsolvers_daqp")}
 
 
@@ -81,7 +82,7 @@ def _flat_scenario(duration=6.0):
 
 @pytest.mark.parametrize("formulation", ["paper_pinv", "qp_qpsolvers_daqp"])
 def test_flat_ground_rolling_is_level_and_follows_the_circle(tmp_path, formulation):
-    res = run(_flat_scenario(), formulation, tmp_path / "flat", progress=False)
+    res = run_experiment(_flat_scenario(), formulation, tmp_path / "flat", progress=False)
     m = res.metrics
     assert res.status == "completed"
     assert m["time_walking_s"] == 0.0 and m["mode_switches"] == 0

@@ -31,15 +31,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from hybrid_qp.exceptions import ConfigError, TerrainError
 from hybrid_qp.metrics import leg_circle_radius
-from hybrid_qp.report.rundir import (
-    RUN_JSON,
-    RunData,
-    base_pose,
-    limb_points,
-    load_run,
-    load_run_model,
-    model_joints,
-)
+from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
+from hybrid_qp.rundir import RUN_JSON, RunData, load_run
 
 __all__ = ["animate_run", "cli_animate", "terrain_height_function"]
 

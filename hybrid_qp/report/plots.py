@@ -38,15 +38,9 @@ from PIL import Image
 
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import Cycle, leg_circle_radius, walking_cycles, walking_periods
-from hybrid_qp.report.rundir import (
-    RunData,
-    base_pose,
-    limb_points,
-    load_run,
-    load_run_model,
-    model_joints,
-)
+from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
+from hybrid_qp.rundir import RunData, load_run
 
 __all__ = ["make_figures", "cli_plots", "FIGURES", "run_colors", "run_labels", "decimate",
            "save_png"]

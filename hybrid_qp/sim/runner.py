@@ -1,19 +1,14 @@
 """The closed loop: plant -> measurement -> gait/mode -> partition -> controller -> plant.
 
 The runner knows controllers only through :mod:`hybrid_qp.control.base`; the plant knows
-nothing of controllers. One run writes a run directory (format in docs/architecture.md):
-it is built in ``<out>.partial/`` and renamed to ``<out>/`` when the run ends, so a finished
-directory is always complete; an interrupted run leaves ``<out>.partial/`` with a readable
-time series (flushed about every second) and ``run.json`` saying ``interrupted``.
+nothing of controllers. One run writes a run directory through
+:class:`hybrid_qp.rundir.RunWriter` (format and columns there); metrics are computed by the
+caller afterwards (:mod:`hybrid_qp.experiment`).
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
 import datetime as _dt
-import os
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,9 +23,9 @@ from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.exceptions import ScenarioError
 from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
 from hybrid_qp.progress import ProgressBar
-from hybrid_qp.report.rundir import write_json_atomic
 from hybrid_qp.robot.description import load_description
 from hybrid_qp.robot.model import KinematicsModel
+from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
 from hybrid_qp.sim.plant import Plant, PlantOptions, PlantState
@@ -38,7 +33,7 @@ from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_p
 from hybrid_qp.sim.scenario import Scenario, load_scenario
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
-__all__ = ["RunSummary", "Simulation", "run", "cli_run", "resolve_partitions"]
+__all__ = ["RunSummary", "Simulation", "run", "resolve_partitions"]
 
 TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
 
@@ -56,13 +51,12 @@ def resolve_partitions(spec: str, robot: str, model: KinematicsModel) -> Partiti
 
 @dataclass
 class RunSummary:
-    """What :func:`run` returns: where it wrote, how it ended, and the metrics."""
+    """What :func:`run` returns: where it wrote, how it ended (run.json's status), steps."""
 
     out_dir: Path
     status: str
     steps: int
     wall_time: float
-    metrics: dict[str, Any]
 
 
 class Simulation:
@@ -118,18 +112,6 @@ class Simulation:
         T0 = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, float(yaw)), np.array([x, y, z]))
         return self.plant.settle(T0, self.model.q0.copy(), sc.switching.initial_mode)
 
-    def header(self) -> list[str]:
-        cols = ["t", "mode", "phase", "base_x", "base_y", "base_z", "roll", "pitch", "yaw"]
-        cols += [f"q:{n}" for n in self.model.joint_names]
-        for leg in self.legs:
-            cols += [f"contact:{leg}", f"end_x:{leg}", f"end_y:{leg}", f"end_z:{leg}",
-                     f"des_x:{leg}", f"des_y:{leg}"]
-        cols += ["margin", "Lambda_to", "force_angle", "status", "solver", "fallback",
-                 "step_time", "solve_time", "eq_residual", "contact_residual",
-                 "height_error", "max_gap", "plant_converged", "limit_violations",
-                 "limit_worst"]
-        return cols
-
     def run_json(self, status: str, **extra: Any) -> dict[str, Any]:
         sc = self.scenario
         sides = {leg: ("left" if self.ctx.lateral[leg] > 0 else "right") for leg in self.legs}
@@ -171,17 +153,13 @@ class Simulation:
     # ------------------------------------------------------------------ loop
     def run(self, out_dir: str | Path, *, duration: float | None = None,
             progress: bool = True) -> RunSummary:
-        out = Path(out_dir)
-        part_dir = out.with_name(out.name + ".partial")
-        if part_dir.exists():
-            shutil.rmtree(part_dir)
-        part_dir.mkdir(parents=True)
+        """Run the loop and write the run directory ``out_dir`` (:mod:`hybrid_qp.rundir`)."""
         sc = self.scenario
         T = sc.duration if duration is None else duration
         n_steps = int(round(T / sc.dt))
         started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        write_json_atomic(part_dir / "run.json", self.run_json("running", started=started,
-                                                               duration=T))
+        writer = RunWriter(out_dir, RunHeader(tuple(self.model.joint_names), tuple(self.legs)),
+                           self.run_json("running", started=started, duration=T))
         wall0 = time.perf_counter()
         status = "completed"
         k = 0
@@ -189,12 +167,9 @@ class Simulation:
         m = self.model
         legs = m.legs
         try:
-            state = self.initial_state()
-            mode = state.mode
-            with open(part_dir / "timeseries.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(self.header())
-                last_flush = time.perf_counter()
+            with writer:
+                state = self.initial_state()
+                mode = state.mode
                 for k in range(n_steps):
                     t = k * sc.dt
                     poses = leg_end_poses(m, state.qj, state.T_world_B)
@@ -235,59 +210,38 @@ class Simulation:
                     up = up_in_body(state.T_world_B.rotation)
                     tip = tip_over(P, c, up)
                     fa = force_angle(P, c, up, m.total_mass)
-                    r2, p2, y2 = pin.rpy.matrixToRpy(state.T_world_B.rotation)
-                    b = state.T_world_B.translation
-                    row: list[Any] = [f"{t + sc.dt:.4f}", mode,
-                                      -1 if mode == "rolling" else (
-                                          self.legs.index(gphase.swing) if gphase and gphase.swing
-                                          else len(self.legs)),
-                                      f"{b[0]:.6f}", f"{b[1]:.6f}", f"{b[2]:.6f}",
-                                      f"{r2:.6f}", f"{p2:.6f}", f"{y2:.6f}"]
-                    row += [f"{v:.6f}" for v in state.qj]
                     new_poses = leg_end_poses(m, state.qj, state.T_world_B)
-                    for i, (lg, pz) in enumerate(zip(self.legs, new_poses)):
-                        p = pz.translation
-                        d = des[lg]
-                        row += [int(stance[i]), f"{p[0]:.6f}", f"{p[1]:.6f}", f"{p[2]:.6f}",
-                                f"{d[0]:.6f}", f"{d[1]:.6f}"]
-                    row += [f"{tip.margin:.6f}", f"{tip.Lambda_to:.6f}", f"{fa.margin:.4f}",
-                            result.status, result.solver, result.fallback or "",
-                            f"{t_ctrl:.6e}", f"{result.solve_time:.6e}",
-                            f"{result.eq_residual:.3e}", f"{ps.contact_residual:.3e}",
-                            f"{ps.height_error:.3e}", f"{ps.max_gap:.3e}", int(ps.converged),
-                            ps.limit_violations, f"{ps.limit_worst:.3e}"]
-                    w.writerow(row)
-                    now = time.perf_counter()
-                    if now - last_flush > 1.0:
-                        fh.flush()
-                        last_flush = now
+                    phase = (-1 if mode == "rolling" else
+                             self.legs.index(gphase.swing) if gphase and gphase.swing
+                             else len(self.legs))
+                    writer.append(StepRecord(
+                        t=t + sc.dt, mode=mode, phase=phase,
+                        base=state.T_world_B.translation,
+                        rpy=pin.rpy.matrixToRpy(state.T_world_B.rotation), q=state.qj,
+                        contact=stance, end=[pz.translation for pz in new_poses],
+                        des=[des[lg] for lg in self.legs], margin=tip.margin,
+                        Lambda_to=tip.Lambda_to, force_angle=fa.margin, status=result.status,
+                        solver=result.solver, fallback=result.fallback or "",
+                        step_time=t_ctrl, solve_time=result.solve_time,
+                        eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
+                        height_error=ps.height_error, max_gap=ps.max_gap,
+                        plant_converged=ps.converged, limit_violations=ps.limit_violations,
+                        limit_worst=ps.limit_worst))
                     bar.update(k, f"{mode} margin {tip.margin:+.2f}")
                     if tip.margin < TIP_OVER_STOP:
                         status = "tip_over"
                         break
         except KeyboardInterrupt:
-            status = "interrupted"
-            write_json_atomic(part_dir / "run.json", self.run_json(
-                status, started=started, steps=k, wall_time=time.perf_counter() - wall0,
-                duration=T))
+            writer.abort(self.run_json("interrupted", started=started, steps=k,
+                                       wall_time=time.perf_counter() - wall0, duration=T))
             raise
         wall = time.perf_counter() - wall0
-        write_json_atomic(part_dir / "run.json", self.run_json(
+        out = writer.close(self.run_json(
             status, started=started,
             finished=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             steps=k + 1, wall_time=wall, duration=T,
             mode_switches=[[float(a), b] for a, b in self.switcher.switches]))
-        from hybrid_qp.metrics import write_metrics
-
-        try:
-            metrics = write_metrics(part_dir)
-        except Exception as exc:  # noqa: BLE001 - a metrics bug must not lose a finished run
-            metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
-            write_json_atomic(part_dir / "metrics.json", metrics)
-        if out.exists():
-            shutil.rmtree(out)
-        os.replace(part_dir, out)
-        return RunSummary(out, status, k + 1, wall, metrics)
+        return RunSummary(out, status, k + 1, wall)
 
     def _margin_next(self, state: PlantState) -> float | None:
         """Measured margin of the support the gait's next swing leaves (None if unknown)."""
@@ -320,24 +274,3 @@ def run(scenario: str | Path | Scenario, formulation: str | Path | FormulationCo
     fc = formulation if isinstance(formulation, FormulationConfig) else \
         load_formulation(formulation)
     return Simulation(sc, fc).run(out_dir, duration=duration, progress=progress)
-
-
-def cli_run(args: argparse.Namespace) -> int:
-    """``hybrid-qp run --scenario S --formulation F --out DIR``."""
-    sc = load_scenario(args.scenario)
-    fc = load_formulation(args.formulation)
-    out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{fc.name}"
-    res = run(sc, fc, out, duration=args.duration, progress=not args.no_progress)
-    mt = res.metrics
-    print(f"{sc.name} / {fc.name}: {res.status}, {res.steps} steps in {res.wall_time:.1f} s "
-          f"-> {res.out_dir}")
-    keys = ["circle_fraction", "path_error_max_m", "path_error_rms_m", "max_roll_deg",
-            "max_pitch_deg", "min_margin", "limit_violation_steps", "max_contact_residual_m",
-            "time_walking_s", "mean_cycle_s", "solver_failures", "fallback_steps",
-            "step_time_median_s", "step_time_p99_s", "real_time_factor"]
-    for key in keys:
-        if key in mt:
-            v = mt[key]
-            print(f"  {key:<22} {v:.4g}" if isinstance(v, float) else f"  {key:<22} {v}")
-    return 0 if res.status == "completed" else 1
-

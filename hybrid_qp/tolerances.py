@@ -1,0 +1,17 @@
+"""The project's numeric tolerances, in one place, each with the reason for its size.
+
+Units: [rad] for revolute joints, [m] for prismatic ones.
+"""
+
+from __future__ import annotations
+
+__all__ = ["LIMIT_TOL", "LOGGED_LIMIT_TOL"]
+
+#: Plant: a command that ends this close beyond a joint limit is a solver's round-off; it is
+#: clamped to the limit and not counted as a violation.
+LIMIT_TOL = 1e-9
+
+#: Metrics recomputed from a run's log: joint positions are logged with 6 decimals
+#: (:data:`hybrid_qp.rundir.COLUMNS`) and integrators land on a limit with round-off (about
+#: 1e-7 rad seen), so an excess below this is rounding, not a violation.
+LOGGED_LIMIT_TOL = 1e-6
