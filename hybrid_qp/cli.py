@@ -7,6 +7,7 @@ stderr and exit status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Callable, Sequence
 
@@ -22,52 +23,26 @@ def _cmd_summary(a: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_equations(a: argparse.Namespace) -> int:
-    from hybrid_qp.robot.symbolic import cli_equations
-
-    return cli_equations(a)
-
-
-def _cmd_urdf(a: argparse.Namespace) -> int:
-    from hybrid_qp.robot.urdf import cli_urdf
-
-    return cli_urdf(a)
-
-
-def _cmd_analyze(a: argparse.Namespace) -> int:
-    from hybrid_qp.partition import cli_analyze
-
-    return cli_analyze(a)
+#: command -> (module, function): each command's module is imported only when it runs
+_LAZY: dict[str, tuple[str, str]] = {
+    "equations": ("hybrid_qp.robot.symbolic", "cli_equations"),
+    "urdf": ("hybrid_qp.robot.urdf", "cli_urdf"),
+    "analyze": ("hybrid_qp.partition", "cli_analyze"),
+    "run": ("hybrid_qp.experiment", "cli_run"),
+    "bench": ("hybrid_qp.bench", "cli_bench"),
+    "export-qps": ("hybrid_qp.qp_export", "cli_export"),
+    "plots": ("hybrid_qp.report.plots", "cli_plots"),
+    "animate": ("hybrid_qp.report.animate", "cli_animate"),
+}
 
 
-def _cmd_run(a: argparse.Namespace) -> int:
-    from hybrid_qp.experiment import cli_run
+def _lazy(command: str) -> Callable[[argparse.Namespace], int]:
+    module, name = _LAZY[command]
 
-    return cli_run(a)
+    def call(a: argparse.Namespace) -> int:
+        return int(getattr(importlib.import_module(module), name)(a))
 
-
-def _cmd_bench(a: argparse.Namespace) -> int:
-    from hybrid_qp.bench import cli_bench
-
-    return cli_bench(a)
-
-
-def _cmd_export_qps(a: argparse.Namespace) -> int:
-    from hybrid_qp.qp_export import cli_export
-
-    return cli_export(a)
-
-
-def _cmd_plots(a: argparse.Namespace) -> int:
-    from hybrid_qp.report.plots import cli_plots
-
-    return cli_plots(a)
-
-
-def _cmd_animate(a: argparse.Namespace) -> int:
-    from hybrid_qp.report.animate import cli_animate
-
-    return cli_animate(a)
+    return call
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,18 +59,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", default="silo4")
     s.add_argument("--leg", default="1", help="leg name or 1-based index")
     s.add_argument("--codegen", metavar="DIR", help="also write generated C code to DIR")
-    cmds["equations"] = _cmd_equations
+    cmds["equations"] = _lazy("equations")
 
     s = sub.add_parser("urdf", help="export a robot description as URDF")
     s.add_argument("--robot", default="silo4")
     s.add_argument("--out", required=True, help="output .urdf file")
-    cmds["urdf"] = _cmd_urdf
+    cmds["urdf"] = _lazy("urdf")
 
     s = sub.add_parser("analyze", help="rank / null-space analysis of every mode's partition")
     s.add_argument("--robot", default="silo4")
     s.add_argument("--partitions", default=None,
                    help="partition TOML (default: the robot's shipped partitions)")
-    cmds["analyze"] = _cmd_analyze
+    cmds["analyze"] = _lazy("analyze")
 
     s = sub.add_parser("run", help="run one scenario with one formulation")
     s.add_argument("--scenario", default="paper_circle", help="scenario name or TOML path")
@@ -105,14 +80,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=None,
                    help="override the scenario duration [s]")
     s.add_argument("--no-progress", action="store_true")
-    cmds["run"] = _cmd_run
+    cmds["run"] = _lazy("run")
 
     s = sub.add_parser("bench", help="run a scenario x formulation matrix (resumable)")
     s.add_argument("config", help="bench TOML file")
     s.add_argument("--out", default=None, help="results directory (default from the config)")
     s.add_argument("--jobs", type=int, default=None)
     s.add_argument("--no-progress", action="store_true")
-    cmds["bench"] = _cmd_bench
+    cmds["bench"] = _lazy("bench")
 
     s = sub.add_parser("export-qps", help="save every QP of a run as qpsolvers .npz files")
     s.add_argument("--scenario", default="short_bump")
@@ -121,19 +96,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=None)
     s.add_argument("--every", type=int, default=1)
     s.add_argument("--no-progress", action="store_true")
-    cmds["export-qps"] = _cmd_export_qps
+    cmds["export-qps"] = _lazy("export-qps")
 
     s = sub.add_parser("plots", help="the paper's figures for one or more run directories")
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True, help="output directory for PNGs")
-    cmds["plots"] = _cmd_plots
+    cmds["plots"] = _lazy("plots")
 
     s = sub.add_parser("animate", help="animate a run directory")
     s.add_argument("run")
     s.add_argument("--out", default=None, help="output file (.gif or .html)")
     s.add_argument("--fps", type=int, default=10)
     s.add_argument("--max-frames", type=int, default=200)
-    cmds["animate"] = _cmd_animate
+    cmds["animate"] = _lazy("animate")
     p.set_defaults(_cmds=cmds)
     return p
 
