@@ -29,6 +29,9 @@ from hybrid_qp.bench import (
     run_bench,
     splice_results_md,
 )
+from hybrid_qp.bench import cli as bench_cli
+from hybrid_qp.bench.lock import exclusive_lock
+from hybrid_qp.bench.results import row_key
 from hybrid_qp.exceptions import HybridQPError, ScenarioError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -118,7 +121,7 @@ def csv_keys(path: Path) -> list[tuple[str, str, int]]:
     return [(r["scenario"], r["formulation"], int(r["repeat"])) for r in read_results(path)]
 
 
-# --------------------------------------------------------------------------- config
+# --------------------------------------------------------------------------- bench/config.py
 def test_load_bench_resolves_relative_to_the_file(tmp_path: Path) -> None:
     cfg = load_bench(write_bench(tmp_path, repeat=2, extra='results_md = "R.md"\n'))
     assert cfg.name == "t" and cfg.duration == 2.0 and cfg.jobs == 2 and cfg.repeat == 2
@@ -218,7 +221,7 @@ def test_shipped_faults_bench_covers_every_fault_scenario() -> None:
     assert [f[0] for f in cfg.formulations] == ["paper_pinv", "qp_qpsolvers_daqp"]
 
 
-# --------------------------------------------------------------------------- rows
+# ------------------------------------------- bench/results.py, matrix.py, pool.py, lock.py
 def test_every_row_written_and_csv_valid_after_each(tmp_path: Path) -> None:
     cfg = load_bench(write_bench(tmp_path, repeat=2))
     fake = FakeRun(tmp_path / "calls.log", cfg.out / "results.csv")
@@ -229,7 +232,7 @@ def test_every_row_written_and_csv_valid_after_each(tmp_path: Path) -> None:
     assert [c["rows_seen"] for c in log] == list(range(8))
     assert all(c["duration"] == 2.0 and c["progress"] is False for c in log)
     assert set(csv_keys(cfg.out / "results.csv")) == all_keys(2)
-    assert [bench._key(r) for r in rows] == [r.key for r in cfg.runs()]
+    assert [row_key(r) for r in rows] == [r.key for r in cfg.runs()]
     with open(cfg.out / "results.csv", newline="") as fh:
         header = next(csv.reader(fh))
     assert tuple(header[:len(FIXED_COLUMNS)]) == FIXED_COLUMNS
@@ -274,6 +277,30 @@ def test_resume_after_interrupt_inline(tmp_path: Path) -> None:
     run_bench(cfg, run_fn=FakeRun(log, cfg.out / "results.csv"), inline=True,
               progress=False, command="cmd")
     assert len(calls(log)) == n1 + 5
+
+
+def test_progress_counts_runs_and_errors_and_resumes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = load_bench(write_bench(tmp_path))
+    log = tmp_path / "calls.log"
+    with pytest.raises(KeyboardInterrupt):
+        run_bench(cfg, run_fn=FakeRun(log, cfg.out / "results.csv", interrupt_at=3,
+                                      fail=[("short_bump", "qp_qpsolvers_daqp")]),
+                  inline=True, command="cmd")
+    # stderr is not a terminal here: one line per update (each run is 25 % of the matrix)
+    lines = capsys.readouterr().err.splitlines()
+    assert [ln.split("] ")[0] for ln in lines] == ["t [" + "." * 30, "t [" + "#" * 7 + "." * 23,
+                                                  "t [" + "#" * 15 + "." * 15]
+    assert "0/4 runs (0 err)" in lines[0] and "eta      ?s" in lines[0]
+    assert "1/4 runs (0 err) short_bump/paper_pinv: completed" in lines[1]
+    assert "2/4 runs (1 err) short_bump/qp_qpsolvers_daqp: error:" in lines[2]
+    run_bench(cfg, run_fn=FakeRun(log, cfg.out / "results.csv"), inline=True, command="cmd")
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 3
+    # resumed: starts at the rows found, no estimate before a run of this session finishes
+    assert " 50.0% " in lines[0] and "eta      ?s 2/4 runs (0 err)" in lines[0]
+    assert " 100.0% " in lines[2] and "4/4 runs (0 err) paper_circle/qp_qpsolvers_daqp" in \
+        lines[2]
 
 
 def test_resume_after_interrupt_in_worker_pool(tmp_path: Path) -> None:
@@ -353,7 +380,7 @@ def test_locked_results_dir_and_bad_results_csv(tmp_path: Path) -> None:
     cfg = load_bench(write_bench(tmp_path, scenarios=["short_bump"]))
     cfg.out.mkdir(parents=True)
     fake = FakeRun(tmp_path / "calls.log", cfg.out / "results.csv")
-    with bench._exclusive(cfg.out), pytest.raises(HybridQPError, match="another"):
+    with exclusive_lock(cfg.out), pytest.raises(HybridQPError, match="another"):
         run_bench(cfg, run_fn=fake, inline=True, progress=False)
     (cfg.out / "results.csv").write_text("scenario,formulation,repeat,status\na,b,x,ok\n")
     with pytest.raises(ScenarioError) as ei:
@@ -365,7 +392,7 @@ def test_locked_results_dir_and_bad_results_csv(tmp_path: Path) -> None:
     assert not (tmp_path / "calls.log").exists()
 
 
-# --------------------------------------------------------------------------- summary
+# --------------------------------------------------- bench/report.py, machine.py, cli.py
 def test_summary_contents(tmp_path: Path) -> None:
     cfg = load_bench(write_bench(tmp_path))
     run_bench(cfg, run_fn=FakeRun(tmp_path / "c.log", cfg.out / "results.csv"), inline=True,
@@ -378,6 +405,8 @@ def test_summary_contents(tmp_path: Path) -> None:
         assert m[k] and m[k] != "n/a"
         assert m[k] in md
     assert m["cpu"] != "unknown" or not Path("/proc/cpuinfo").exists()
+    if (REPO / ".git").exists():  # the checkout holding hybrid_qp, found from bench/
+        assert m["commit"] and f"hybrid_qp {m['hybrid_qp']} ({m['commit']})." in md
     lines = [ln for ln in md.splitlines() if ln.startswith("|")]
     head = [c.strip() for c in lines[0].strip("|").split("|")]
     assert head == ["scenario", "formulation", "status", "fraction completed",
@@ -450,8 +479,8 @@ def test_cli_bench_exit_status(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                        fail=[("short_bump", "qp_qpsolvers_daqp")])(
             scenario, formulation, out_dir, duration=duration, progress=progress)
 
-    orig = bench.run_bench
-    monkeypatch.setattr(bench, "run_bench",
+    orig = bench_cli.run_bench
+    monkeypatch.setattr(bench_cli, "run_bench",
                         lambda *a, **k: orig(*a, **k, run_fn=fake_default, inline=True))
     args = argparse.Namespace(config=str(bench_file), out=str(out), jobs=1, no_progress=True)
     assert bench.cli_bench(args) == 1
@@ -481,8 +510,8 @@ def test_sigterm_stops_the_bench_cleanly(tmp_path: Path) -> None:
         f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
         "from pathlib import Path\n"
         "import test_bench\n"
-        "from hybrid_qp import bench\n"
-        f"bench._default_run = test_bench.FakeRun(Path({str(log)!r}), Path({str(results)!r}),"
+        "from hybrid_qp.bench import matrix\n"
+        f"matrix.default_run = test_bench.FakeRun(Path({str(log)!r}), Path({str(results)!r}),"
         " sleep=0.4)\n"
         "from hybrid_qp.cli import main\n"
         f"sys.exit(main(['bench', {cfg.source!r}, '--jobs', '1', '--no-progress']))\n")

@@ -1,0 +1,229 @@
+"""The bench file: a scenario x formulation (x repeat) matrix, validated into a BenchConfig.
+
+A bench file (TOML) names the matrix::
+
+    name = "short"                      # [A-Za-z0-9_.-]+, names the results and the markers
+    description = "..."                 # optional, printed in summary.md
+    scenarios = ["short_bump"]          # scenario names or paths to scenario TOMLs
+    scenarios_glob = "scenarios/faults/*.toml"   # optional, added after ``scenarios``
+    formulations = ["paper_pinv", "qp_qpsolvers_daqp"]   # names or paths
+    duration = 2.0                      # optional override of every scenario's duration [s]
+    jobs = 2                            # worker processes (default 2)
+    repeat = 1                          # runs per (scenario, formulation) (default 1)
+    out = "results/short"               # results directory (default results/<name>)
+    results_md = "RESULTS.md"           # optional: splice the table into this file ...
+    section = "short_bump, 20 s"        # ... under this heading (default: the name)
+
+Relative paths in a bench file (``scenarios`` entries that are paths, ``scenarios_glob``,
+``out``, ``results_md``) are resolved against **the bench file's directory**, so a bench
+runs the same from any working directory; ``--out`` on the command line is relative to the
+working directory, as usual. Every scenario and formulation is loaded (and so validated)
+before any run starts: an unknown name or a malformed file is a
+:class:`~hybrid_qp.exceptions.ScenarioError` naming the bench file and the field.
+
+The matrix (:meth:`BenchConfig.runs`) is scenario-major, then formulation, then repeat; the
+run directory of a cell is ``OUT/runs/<scenario>-<formulation>-r<repeat>`` (characters
+outside ``[A-Za-z0-9_.-]`` replaced by ``_``).
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from hybrid_qp.config import Fields, read_toml
+from hybrid_qp.exceptions import ConfigError, ScenarioError
+
+__all__ = ["BenchConfig", "BenchRun", "load_bench", "parse_bench"]
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+_T = TypeVar("_T")
+
+
+@dataclass(frozen=True)
+class BenchRun:
+    """One cell of the matrix.
+
+    Attributes:
+        scenario, formulation: Names (the ``name`` of the loaded files): the row key.
+        repeat: 1-based repeat index.
+        scenario_file, formulation_file: Files the worker loads.
+        solver: QP backend name, or ``pinv`` for the pseudo-inverse law.
+        duration: Override passed to the runner [s], or None (the scenario's own).
+        planned_duration: The duration the run is asked for [s].
+        run_dir: The run directory.
+    """
+
+    scenario: str
+    formulation: str
+    repeat: int
+    scenario_file: str
+    formulation_file: str
+    solver: str
+    duration: float | None
+    planned_duration: float
+    run_dir: Path
+
+    @property
+    def key(self) -> tuple[str, str, int]:
+        """``(scenario, formulation, repeat)``: identifies the run's row."""
+        return (self.scenario, self.formulation, self.repeat)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """A validated bench file (see the module docstring)."""
+
+    name: str
+    scenarios: tuple[tuple[str, str, float], ...]   # (name, file, scenario duration [s])
+    formulations: tuple[tuple[str, str, str], ...]  # (name, file, solver)
+    duration: float | None
+    jobs: int
+    repeat: int
+    out: Path
+    results_md: Path | None
+    section: str
+    description: str = ""
+    source: str = "<dict>"
+
+    def runs(self, out: Path | None = None) -> list[BenchRun]:
+        """The matrix in order: scenario-major, then formulation, then repeat."""
+        root = self.out if out is None else Path(out)
+        cells = []
+        for sc_name, sc_file, sc_duration in self.scenarios:
+            for fo_name, fo_file, solver in self.formulations:
+                for rep in range(1, self.repeat + 1):
+                    d = _safe(f"{sc_name}-{fo_name}-r{rep}")
+                    cells.append(BenchRun(
+                        scenario=sc_name, formulation=fo_name, repeat=rep,
+                        scenario_file=sc_file, formulation_file=fo_file, solver=solver,
+                        duration=self.duration,
+                        planned_duration=self.duration if self.duration is not None
+                        else sc_duration, run_dir=root / "runs" / d))
+        return cells
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def _is_path(spec: str) -> bool:
+    return spec.endswith(".toml") or "/" in spec or os.sep in spec
+
+
+def _resolve(base: Path, spec: str) -> Path:
+    p = Path(spec).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def _load_file(kind: str, spec: str, base: Path, src: str, fld: str,
+               path_of: Callable[[str], Path], load: Callable[[Path], _T]) -> tuple[_T, Path]:
+    """Load the ``kind`` file ``spec`` (a path, resolved against ``base``, or a shipped name).
+
+    Returns:
+        The loaded object and its resolved path.
+
+    Raises:
+        ScenarioError: naming the bench file ``src`` and its field ``fld``, quoting the
+            file's own error.
+    """
+    try:
+        p = _resolve(base, spec) if _is_path(spec) else path_of(spec)
+        obj = load(p)
+    except ConfigError as exc:
+        raise ScenarioError(f"cannot load {kind} {spec!r}: {exc}", src, fld, spec) from None
+    return obj, p.resolve()
+
+
+def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchConfig:
+    """Validate a bench table and load every scenario and formulation it names.
+
+    Args:
+        data: The parsed TOML.
+        source: The bench file (relative paths are resolved against its directory; the
+            working directory for ``"<dict>"``).
+
+    Raises:
+        ScenarioError: naming the bench file and the field: missing or mistyped fields,
+            unknown keys, an unknown scenario/formulation name, a file that fails to load
+            (its own error quoted), a glob matching nothing, duplicates.
+    """
+    from hybrid_qp.control.formulation import formulation_path, load_formulation
+    from hybrid_qp.sim.scenario import load_scenario, scenario_path
+
+    src = str(source)
+    base = Path(src).resolve().parent if src != "<dict>" else Path.cwd()
+    f = Fields(data, src, "", ScenarioError)
+    name = f.str("name", Path(src).stem if src != "<dict>" else "bench")
+    if not _NAME_RE.match(name):
+        raise f.fail("name", f"must match [A-Za-z0-9_.-]+ (it names a directory and the "
+                     f"RESULTS.md markers), got {name!r}", name)
+    description = f.str("description", "")
+    specs = [(f"scenarios[{k}]", s) for k, s in enumerate(f.str_list("scenarios", []))]
+    pattern = f.str("scenarios_glob", "")
+    if pattern:
+        hits = sorted(glob.glob(str(_resolve(base, pattern))))
+        if not hits:
+            raise f.fail("scenarios_glob", f"matches no file (resolved against {base})",
+                         pattern)
+        specs += [("scenarios_glob", h) for h in hits]
+    if not specs:
+        raise f.fail("scenarios", "no scenario: give scenarios = [...] or scenarios_glob")
+    fo_specs = f.str_list("formulations")
+    if not fo_specs:
+        raise f.fail("formulations", "the list is empty", [])
+    duration = f.float("duration", min=0.0, strict_min=True) if f.has("duration") else None
+    jobs = f.int("jobs", 2, min=1)
+    repeat = f.int("repeat", 1, min=1)
+    out_s = f.str("out", "")
+    out = _resolve(base, out_s) if out_s else base / "results" / name
+    md_s = f.str("results_md", "")
+    section = f.str("section", name)
+    if "\n" in section or "-->" in section:
+        raise f.fail("section", "must be one line without '-->'", section)
+    f.check_unknown()
+
+    scenarios: list[tuple[str, str, float]] = []
+    seen_files: set[Path] = set()
+    seen_names: dict[str, str] = {}
+    for fld, spec in specs:
+        sc, rp = _load_file("scenario", spec, base, src, fld, scenario_path, load_scenario)
+        if rp in seen_files:
+            if fld == "scenarios_glob":
+                continue  # listed explicitly and matched by the glob: once is enough
+            raise ScenarioError(f"scenario {spec!r} is listed twice", src, fld, spec)
+        if sc.name in seen_names:
+            raise ScenarioError(f"scenario name {sc.name!r} of {rp} is also the name of "
+                                f"{seen_names[sc.name]}: rows would collide", src, fld, spec)
+        seen_files.add(rp)
+        seen_names[sc.name] = str(rp)
+        scenarios.append((sc.name, str(rp), float(sc.duration)))
+
+    formulations: list[tuple[str, str, str]] = []
+    seen_fo: dict[str, str] = {}
+    for k, spec in enumerate(fo_specs):
+        fld = f"formulations[{k}]"
+        fc, rp = _load_file("formulation", spec, base, src, fld, formulation_path,
+                            load_formulation)
+        if fc.name in seen_fo:
+            raise ScenarioError(f"formulation {fc.name!r} ({rp}) is listed twice "
+                                f"(also {seen_fo[fc.name]})", src, fld, spec)
+        seen_fo[fc.name] = str(rp)
+        formulations.append((fc.name, str(rp), fc.solver_label))
+
+    return BenchConfig(name=name, scenarios=tuple(scenarios),
+                       formulations=tuple(formulations), duration=duration, jobs=jobs,
+                       repeat=repeat, out=out,
+                       results_md=_resolve(base, md_s) if md_s else None, section=section,
+                       description=description, source=src)
+
+
+def load_bench(path: str | Path) -> BenchConfig:
+    """Read and validate a bench TOML (see :func:`parse_bench`)."""
+    return parse_bench(read_toml(path, ScenarioError), path)
+

@@ -1,0 +1,153 @@
+"""Running the matrix: resume, recover, run what is pending, then write the summaries.
+
+``run_bench`` holds the results directory's lock (:mod:`hybrid_qp.bench.lock`), reads
+``results.csv``, skips every run whose ``(scenario, formulation, repeat)`` row exists,
+records from their files the runs a killed bench finished without writing their row
+(:func:`~hybrid_qp.bench.results.recover`), and runs the rest in worker processes
+(:mod:`hybrid_qp.bench.pool`) or inline. So an interrupted matrix loses no finished run and
+redoes none; delete a row to redo it. Only this (parent) process writes ``results.csv``,
+``errors/<run>.txt`` (the traceback of a run that raised), ``summary.md`` and, once the
+whole matrix has finished, the RESULTS.md splice.
+
+Results directory::
+
+    OUT/results.csv     one row per finished run
+    OUT/summary.md      the Markdown table, the command and the machine
+    OUT/runs/<scenario>-<formulation>-r<repeat>/    the run directories (sim/runner.py)
+    OUT/errors/<scenario>-<formulation>-r<repeat>.txt   traceback of a run that raised
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import threading
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from hybrid_qp.atomic import write_text_atomic
+from hybrid_qp.bench.config import BenchConfig, BenchRun
+from hybrid_qp.bench.lock import exclusive_lock
+from hybrid_qp.bench.machine import machine_info
+from hybrid_qp.bench.pool import RunFunction, execute, run_in_pool
+from hybrid_qp.bench.report import SUMMARY_MD, report_body, splice_results_md, summary_markdown
+from hybrid_qp.bench.results import (
+    RESULTS_CSV,
+    RunOutcome,
+    matrix_rows,
+    read_results,
+    recover,
+    result_row,
+    row_key,
+    write_results,
+)
+from hybrid_qp.exceptions import HybridQPError
+from hybrid_qp.progress import ProgressBar
+
+__all__ = ["default_run", "run_bench"]
+
+
+def default_run(scenario: str, formulation: str, out_dir: Path, *, duration: float | None,
+                progress: bool) -> Any:
+    """The run function of a bench: :func:`hybrid_qp.experiment.run_experiment`.
+
+    Imported on the first call, in the worker process that makes it.
+    """
+    from hybrid_qp.experiment import run_experiment
+
+    return run_experiment(scenario, formulation, out_dir, duration=duration, progress=progress)
+
+
+def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int | None = None,
+              progress: bool = True, run_fn: RunFunction | None = None, inline: bool = False,
+              command: str | None = None) -> list[dict[str, str]]:
+    """Run (or resume) the matrix; write ``results.csv``, ``summary.md`` and RESULTS.md.
+
+    Args:
+        config: The bench.
+        out: Results directory (default ``config.out``).
+        jobs: Worker processes (default ``config.jobs``).
+        progress: Progress bar on stderr.
+        run_fn: The run function (default :func:`default_run`); a module-level function so
+            that it pickles into the workers.
+        inline: Run in this process, one after another, without a pool (debugging,
+            profiling, tests).
+        command: The command line quoted in summary.md (default: this process's argv).
+
+    Returns:
+        The rows of the matrix, in matrix order (``status == "pending"`` for runs not
+        finished, which happens only when the bench is interrupted).
+
+    Raises:
+        KeyboardInterrupt: re-raised after cancelling the pending runs, terminating the
+            workers and writing summary.md of what finished (results.csv is always current).
+        HybridQPError: the results directory is locked by another bench, or results.csv
+            there is malformed.
+    """
+    root = Path(out) if out is not None else config.out
+    root.mkdir(parents=True, exist_ok=True)
+    n_jobs = config.jobs if jobs is None else jobs
+    if n_jobs < 1:
+        raise HybridQPError(f"jobs must be >= 1, got {n_jobs}")
+    fn: RunFunction = run_fn if run_fn is not None else default_run
+    cmd = command if command is not None else shlex.join(["hybrid-qp", *sys.argv[1:]])
+    csv_path = root / RESULTS_CSV
+    runs = config.runs(root)
+    lock = threading.Lock()
+    with exclusive_lock(root):
+        rows = read_results(csv_path)
+        done = {row_key(r) for r in rows}
+        bar = ProgressBar(len(runs), progress, config.name,
+                          start=sum(r.key in done for r in runs))
+        errors = 0
+
+        def show(last: str = "") -> None:
+            n_done = sum(r.key in done for r in runs)
+            bar.update(n_done - 1, f"{n_done}/{len(runs)} runs ({errors} err) {last[:40]:<40}")
+
+        def record(run: BenchRun, outcome: RunOutcome) -> None:
+            nonlocal errors
+            with lock:  # only this (parent) process writes results.csv
+                log = None
+                if outcome.traceback:
+                    log = root / "errors" / f"{run.run_dir.name}.txt"
+                    log.parent.mkdir(exist_ok=True)
+                    write_text_atomic(log, outcome.traceback)
+                rows.append(result_row(run, outcome, log))
+                done.add(run.key)
+                write_results(csv_path, rows)
+                if outcome.status.startswith("error"):
+                    errors += 1
+                show(f"{run.scenario}/{run.formulation}: {outcome.status}")
+
+        pending = []
+        for r in runs:
+            if r.key in done:
+                continue
+            rec = recover(r)
+            if rec is not None:
+                record(r, rec)
+            else:
+                pending.append(r)
+        show()
+        interrupted = False
+        try:
+            if inline:
+                for r in pending:
+                    record(r, execute(r, fn))
+            elif pending:
+                run_in_pool(pending, n_jobs, fn, record)
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            cfg_here = replace(config, out=root)
+            ordered, n_pending = matrix_rows(cfg_here, rows)
+            machine = machine_info()
+            write_text_atomic(root / SUMMARY_MD, summary_markdown(cfg_here, rows, cmd,
+                                                                   machine))
+            if config.results_md is not None and n_pending == 0 and not interrupted:
+                splice_results_md(config.results_md, config.name, config.section,
+                                  report_body(cfg_here, ordered, cmd, machine, 0))
+    return ordered
