@@ -1,0 +1,83 @@
+"""The terrain interface: a height map ``z = h(x, y)`` in the world frame W.
+
+Conventions (owned here, followed by every terrain of the package):
+
+* World frame **W**: z up; the terrain surface is ``z = h(x, y)`` [m]. Every terrain gives
+  ``height(x, y)``, ``gradient(x, y) = (dh/dx, dh/dy)`` [m/m] and the upward unit normal
+  ``normal(x, y) = (-dh/dx, -dh/dy, 1) / |.|``.
+* Inputs are floats or numpy arrays that broadcast together; a scalar input gives a
+  ``float`` (a ``(3,)`` normal), an array input an array of the broadcast shape (``(..., 3)``
+  normals). :func:`as_xy` and :func:`as_output` implement that rule for subclasses.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["FloatOrArray", "Terrain", "TerrainBase", "as_output", "as_xy", "surface_normal"]
+
+FloatOrArray = float | NDArray[np.float64]
+
+
+@runtime_checkable
+class Terrain(Protocol):
+    """A height map ``z = h(x, y)`` in W (see the module docstring for shapes)."""
+
+    def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
+        """Terrain height [m] at (x, y) [m]."""
+        ...
+
+    def gradient(self, x: ArrayLike, y: ArrayLike) -> tuple[FloatOrArray, FloatOrArray]:
+        """``(dh/dx, dh/dy)`` [m/m] at (x, y) [m]."""
+        ...
+
+    def normal(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Upward unit surface normal in W, (3,) or (..., 3)."""
+        ...
+
+
+def as_xy(x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+    """Broadcast ``x, y`` to float arrays; the flag tells whether both were scalars."""
+    xa, ya = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    return xa, ya, xa.ndim == 0
+
+
+def as_output(v: NDArray[np.float64], scalar: bool) -> FloatOrArray:
+    """``v`` as a ``float`` when the inputs were scalars (``scalar``), else unchanged."""
+    return float(v) if scalar else v
+
+
+def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
+    """Upward unit normal of ``z = h(x, y)`` from its gradient.
+
+    Args:
+        gx: ``dh/dx``, any shape.
+        gy: ``dh/dy``, broadcastable with ``gx``.
+
+    Returns:
+        ``(-gx, -gy, 1) / sqrt(1 + gx^2 + gy^2)``, shape ``broadcast(gx, gy).shape + (3,)``.
+    """
+    gxa, gya = np.broadcast_arrays(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
+    n = np.stack([-gxa, -gya, np.ones_like(gxa)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+class TerrainBase(ABC):
+    """Base class: subclasses give height and gradient; the normal follows."""
+
+    @abstractmethod
+    def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
+        """Terrain height [m] at (x, y) [m]."""
+
+    @abstractmethod
+    def gradient(self, x: ArrayLike, y: ArrayLike) -> tuple[FloatOrArray, FloatOrArray]:
+        """``(dh/dx, dh/dy)`` [m/m] at (x, y) [m]."""
+
+    def normal(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Upward unit surface normal in W: (3,) for scalars, (..., 3) for arrays."""
+        gx, gy = self.gradient(x, y)
+        return surface_normal(gx, gy)

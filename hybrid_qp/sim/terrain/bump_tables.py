@@ -1,0 +1,130 @@
+"""The ``[terrain]`` tables of the two bump kinds, ``"bumps"`` and ``"annulus_bumps"``.
+
+Keys (lengths [m]; angles in the table's unit, converted with ``TerrainTable.angle_scale``):
+
+* ``kind = "bumps"``, explicit: ``[[terrain.bumps]]`` tables with ``x, y, height, radius``;
+  ``base`` (``|height| <= MAX_BUMP_HEIGHT``, ``MIN_BUMP_RADIUS <= radius <=
+  MAX_BUMP_RADIUS``).
+* ``kind = "bumps"``, generated (:func:`~hybrid_qp.sim.terrain.generate.generate_bumps`):
+  ``seed``, ``region = [xmin, xmax, ymin, ymax]``, ``n_bumps`` (<= MAX_N_BUMPS),
+  ``max_height``, ``radius_range = [rmin, rmax]``, optional ``min_height``,
+  ``dip_fraction``, ``min_gap``, ``base``, ``max_tries`` (<= MAX_BUMP_TRIES), ``max_slope``,
+  ``keep_flat = [[x, y, r], ...]``, ``keep_flat_annuli = [[cx, cy, r_in, r_out, start,
+  end], ...]`` (a full ring: ``start = 0, end = 2 pi``).
+* ``kind = "annulus_bumps"`` (:func:`~hybrid_qp.sim.terrain.generate.annulus_bumps`):
+  ``seed``, ``center`` (default [0, 0]), ``r_in``, ``r_out``, ``sectors = [[start, end],
+  ...]`` and the generated-bump keys above except ``region``.
+
+A generator's argument error is reported as the table field behind the argument.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from hybrid_qp.config import Fields
+from hybrid_qp.exceptions import ConfigError, TerrainError
+from hybrid_qp.sim.terrain.bumps import (
+    MAX_BUMP_HEIGHT,
+    MAX_BUMP_RADIUS,
+    MIN_BUMP_RADIUS,
+    Bump,
+    BumpTerrain,
+)
+from hybrid_qp.sim.terrain.checks import ArgErrorBuilder
+from hybrid_qp.sim.terrain.generate import (
+    MAX_BUMP_TRIES,
+    MAX_N_BUMPS,
+    annulus_bumps,
+    generate_bumps,
+)
+from hybrid_qp.sim.terrain.registry import TerrainTable
+from hybrid_qp.sim.terrain.zones import FlatAnnulus
+
+__all__ = ["annulus_bumps_from_table", "bumps_from_table"]
+
+
+def _field_error(f: Fields, rename: dict[str, str] | None = None) -> ArgErrorBuilder:
+    """Error builder that blames the TOML field behind a generator argument."""
+    rename = rename or {}
+
+    def build(name: str, message: str, value: Any) -> ConfigError:
+        head, sep, tail = name.partition("[")
+        return f.fail(rename.get(head, head) + sep + tail, message, value)
+    return build
+
+
+def _rows(f: Fields, key: str, width: int) -> list[list[float]]:
+    """An optional list of rows of ``width`` numbers (empty when absent)."""
+    raw = f.data.get(key, [])
+    if not isinstance(raw, list):
+        raise f.fail(key, f"expected a list of rows of {width} numbers, got {raw!r}", raw)
+    return f.matrix(key, (len(raw), width), default=[])
+
+
+def _sectors(f: Fields, scale: float) -> list[list[float]]:
+    """``sectors`` rows checked in the file's own unit, returned in [rad]."""
+    full = 2.0 * math.pi / scale
+    rows = _rows(f, "sectors", 2)
+    for k, (a, b) in enumerate(rows):
+        if not 0.0 < b - a <= full * (1.0 + 1e-12):
+            raise f.fail(f"sectors[{k}]", f"expected [start, end] with start < end <= "
+                         f"start + {full:g}, got {[a, b]!r}", [a, b])
+    return [[a * scale, b * scale] for a, b in rows]
+
+
+def _bump_args(f: Fields, scale: float) -> dict[str, Any]:
+    """The generator keyword arguments read from the table (all but the placement)."""
+    zones: list[Any] = [tuple(r) for r in _rows(f, "keep_flat", 3)]
+    for k, r in enumerate(_rows(f, "keep_flat_annuli", 6)):
+        try:
+            zones.append(FlatAnnulus((r[0], r[1]), r[2], r[3], r[4] * scale, r[5] * scale))
+        except TerrainError as exc:
+            raise f.fail(f"keep_flat_annuli[{k}]", f"{exc.field}: must describe [cx, cy, "
+                         "r_in, r_out, start, end] with 0 <= r_in < r_out and start < end <= "
+                         "start + one turn", r) from None
+    return dict(
+        n_bumps=f.int("n_bumps", min=0, max=MAX_N_BUMPS),
+        max_height=f.float("max_height", min=0.0, strict_min=True, max=MAX_BUMP_HEIGHT),
+        radius_range=f.vector("radius_range", length=2),
+        min_height=f.float("min_height", 0.0, min=0.0),
+        dip_fraction=f.float("dip_fraction", 0.0, min=0.0, max=1.0),
+        keep_flat=zones,
+        min_gap=f.float("min_gap", 0.0, min=0.0),
+        base=f.float("base", 0.0),
+        max_tries=f.int("max_tries", min=1, max=MAX_BUMP_TRIES) if f.has("max_tries")
+        else None,
+        max_slope=(f.float("max_slope", min=0.0, strict_min=True) if f.has("max_slope")
+                   else None),
+    )
+
+
+def bumps_from_table(table: TerrainTable) -> BumpTerrain:
+    """The ``kind = "bumps"`` terrain: explicit ``[[terrain.bumps]]``, else generated."""
+    f = table.fields
+    if f.has("bumps"):
+        bumps = []
+        for bf in f.tables("bumps"):
+            bumps.append(Bump(bf.float("x"), bf.float("y"),
+                              bf.float("height", min=-MAX_BUMP_HEIGHT, max=MAX_BUMP_HEIGHT),
+                              bf.float("radius", min=MIN_BUMP_RADIUS, max=MAX_BUMP_RADIUS)))
+            bf.check_unknown()
+        return BumpTerrain(bumps, f.float("base", 0.0))
+    seed = f.int("seed", min=0)
+    region = f.vector("region", length=4)
+    return generate_bumps(seed, region=region, errors=_field_error(f),
+                          **_bump_args(f, table.angle_scale))
+
+
+def annulus_bumps_from_table(table: TerrainTable) -> BumpTerrain:
+    """The ``kind = "annulus_bumps"`` terrain: bumps in sectors of an annulus."""
+    f = table.fields
+    seed = f.int("seed", min=0)
+    center = f.vector("center", [0.0, 0.0], length=2)
+    r_in = f.float("r_in", min=0.0)
+    r_out = f.float("r_out", min=0.0, strict_min=True)
+    sectors = _sectors(f, table.angle_scale)
+    return annulus_bumps(seed, center, r_in, r_out, sectors,
+                         errors=_field_error(f, {"angles": "sectors"}),
+                         **_bump_args(f, table.angle_scale))

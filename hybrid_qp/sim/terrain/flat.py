@@ -1,0 +1,41 @@
+"""Flat ground: the horizontal plane ``z = z0`` in W, and its ``kind = "flat"`` reader.
+
+TOML keys: ``base`` [m] (default 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hybrid_qp.sim.terrain.base import FloatOrArray, TerrainBase, as_output, as_xy
+from hybrid_qp.sim.terrain.registry import TerrainTable
+
+__all__ = ["FlatTerrain", "flat_from_table"]
+
+
+@dataclass(frozen=True)
+class FlatTerrain(TerrainBase):
+    """The horizontal plane ``z = z0``.
+
+    Attributes:
+        z0: Height of the plane [m].
+    """
+
+    z0: float = 0.0
+
+    def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
+        xa, _, scalar = as_xy(x, y)
+        return as_output(np.full(xa.shape, float(self.z0)), scalar)
+
+    def gradient(self, x: ArrayLike, y: ArrayLike) -> tuple[FloatOrArray, FloatOrArray]:
+        xa, _, scalar = as_xy(x, y)
+        z = np.zeros(xa.shape)
+        return as_output(z, scalar), as_output(z.copy(), scalar)
+
+
+def flat_from_table(table: TerrainTable) -> FlatTerrain:
+    """The ``kind = "flat"`` terrain: ``base`` [m] (default 0)."""
+    return FlatTerrain(table.fields.float("base", 0.0))
