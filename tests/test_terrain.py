@@ -1,8 +1,14 @@
-"""Tests of hybrid_qp.sim.terrain: closed forms, finite differences, generators, grids, files."""
+"""Tests of the hybrid_qp.sim.terrain package, in the order of its modules.
+
+base/flat/bumps (closed forms, finite differences), zones/generate (bump fields), error (the
+map error), grid (interpolation, files), config/bump_tables ([terrain] tables), registry (a
+kind registered here is built from a scenario's table).
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +18,10 @@ from hypothesis import strategies as st
 
 from hybrid_qp.config import Fields, read_toml
 from hybrid_qp.exceptions import ScenarioError, TerrainError
+from hybrid_qp.sim.scenario import parse_scenario
 from hybrid_qp.sim.terrain import (
     BUMP_SLOPE_FACTOR,
+    TERRAIN_FACTORIES,
     Bump,
     BumpTerrain,
     FlatAnnulus,
@@ -21,15 +29,19 @@ from hybrid_qp.sim.terrain import (
     FlatTerrain,
     GridTerrain,
     Terrain,
+    TerrainBase,
+    TerrainTable,
     TerrainWithError,
     annulus_bumps,
     generate_bumps,
     load_grid,
     read_grid,
+    register_terrain,
     save_grid,
     terrain_from_config,
     terrain_maps_from_config,
 )
+from hybrid_qp.sim.terrain.base import FloatOrArray, as_output, as_xy
 
 BAD_DIR = Path(__file__).parent / "bad_inputs" / "terrain"
 FD_STEP = 1e-6
@@ -58,7 +70,7 @@ def scenario_fields(tmp_path: Path, text: str) -> Fields:
 
 
 # ---------------------------------------------------------------------------------------
-# Flat and bumps: closed forms and derivatives
+# base, flat, bumps: closed forms and derivatives
 # ---------------------------------------------------------------------------------------
 def test_flat_terrain_values_and_shapes():
     t = FlatTerrain(0.3)
@@ -194,7 +206,7 @@ def test_large_input_is_chunked_consistently():
 
 
 # ---------------------------------------------------------------------------------------
-# Generators
+# zones, generate: keep-flat zones and random bump fields
 # ---------------------------------------------------------------------------------------
 GEN = dict(region=(-3.0, 3.0, -2.0, 2.0), n_bumps=15, max_height=0.2, min_height=0.05,
            radius_range=(0.15, 0.4), dip_fraction=0.3, min_gap=0.05, base=0.1,
@@ -257,6 +269,20 @@ def test_generate_bumps_errors_name_the_argument():
         assert exc.value.field == field and exc.value.source == "generate_bumps"
     with pytest.raises(TerrainError, match="seed"):
         generate_bumps(-1, **GEN)
+
+
+def test_generators_report_through_the_callers_error_builder():
+    def errors(name, message, value):
+        return TerrainError(message, "my.toml", f"table.{name}", value)
+
+    with pytest.raises(TerrainError) as exc:
+        generate_bumps(1, **dict(GEN, min_gap=-1.0), errors=errors)
+    assert (exc.value.source, exc.value.field, exc.value.value) == ("my.toml", "table.min_gap",
+                                                                    -1.0)
+    with pytest.raises(TerrainError) as exc:
+        annulus_bumps(0, **dict(PAPER_ANNULUS, angles=[(0.0, 0.05)], max_tries=300),
+                      errors=errors)
+    assert (exc.value.source, exc.value.field) == ("my.toml", "table.n_bumps")
 
 
 def test_flat_annulus_distance_against_brute_force():
@@ -326,7 +352,7 @@ def test_annulus_bumps_errors():
 
 
 # ---------------------------------------------------------------------------------------
-# Map error
+# error: the planner's map error
 # ---------------------------------------------------------------------------------------
 def test_terrain_with_error_bounded_smooth_deterministic():
     true = mixed_bumps()
@@ -355,7 +381,7 @@ def test_terrain_with_error_bounded_smooth_deterministic():
 
 
 # ---------------------------------------------------------------------------------------
-# Grids
+# grid: interpolation and the three file formats
 # ---------------------------------------------------------------------------------------
 def _bump_grid(step: float) -> tuple[BumpTerrain, GridTerrain]:
     t = mixed_bumps()
@@ -510,7 +536,7 @@ def test_grid_constructor_validates_arrays():
 
 
 # ---------------------------------------------------------------------------------------
-# Configuration
+# config, bump_tables: [terrain] tables
 # ---------------------------------------------------------------------------------------
 def test_config_flat_and_explicit_bumps(tmp_path):
     t = terrain_from_config(scenario_fields(tmp_path, '[terrain]\nkind = "flat"\nbase = 0.2\n'),
@@ -659,3 +685,79 @@ def test_config_bad_grid_file_names_both_files(tmp_path):
     msg = str(exc.value)
     assert msg.startswith(str(tmp_path / "scenario.toml") + ": terrain.file: ")
     assert "ragged.csv: cannot parse CSV: line 4 has 6 values" in msg
+
+
+# ---------------------------------------------------------------------------------------
+# registry: a terrain kind registered from outside the package
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Ramp(TerrainBase):
+    """A kind that only this test module knows: the plane ``z = slope * x``."""
+
+    slope: float
+
+    def height(self, x, y) -> FloatOrArray:
+        xa, _, scalar = as_xy(x, y)
+        return as_output(self.slope * xa, scalar)
+
+    def gradient(self, x, y) -> tuple[FloatOrArray, FloatOrArray]:
+        xa, _, scalar = as_xy(x, y)
+        return as_output(np.full(xa.shape, self.slope), scalar), as_output(0.0 * xa, scalar)
+
+
+def ramp_from_table(table: TerrainTable) -> Ramp:
+    return Ramp(table.fields.float("slope", min=-0.5, max=0.5))
+
+
+@pytest.fixture
+def ramp_kind():
+    """``kind = "test_ramp"`` registered for one test."""
+    register_terrain("test_ramp", ramp_from_table)
+    yield "test_ramp"
+    del TERRAIN_FACTORIES["test_ramp"]
+
+
+def test_registered_kind_is_built_from_a_scenario_table(ramp_kind, tmp_path):
+    source = tmp_path / "ramp.toml"
+    scenario = parse_scenario({"duration": 1.0, "terrain": {"kind": ramp_kind, "slope": 0.1,
+                                                            "map_error": 0.01}}, source)
+    ramp = scenario.terrain.true
+    assert ramp == Ramp(0.1)
+    assert ramp.height(2.0, -3.0) == pytest.approx(0.2)
+    np.testing.assert_allclose(ramp.normal(0.0, 0.0), np.array([-0.1, 0.0, 1.0]) / math.hypot(
+        0.1, 1.0), atol=1e-15)
+    # the parser's own keys still apply to a registered kind
+    assert isinstance(scenario.terrain.planned, TerrainWithError)
+    assert scenario.terrain.planned.true_terrain is ramp
+    # the kind's keys are validated, and unread keys rejected, as for a shipped kind
+    for terrain, field, message in (({"slope": 0.9}, "terrain.slope", "must be <= 0.5"),
+                                    ({"slope": 0.1, "tilt": 1}, "terrain.tilt", "unknown field")):
+        with pytest.raises(TerrainError) as exc:
+            parse_scenario({"duration": 1.0, "terrain": {"kind": ramp_kind, **terrain}}, source)
+        assert (exc.value.source, exc.value.field) == (str(source), field)
+        assert message in str(exc.value)
+
+
+def test_unknown_kind_lists_the_registered_kinds(ramp_kind, tmp_path):
+    f = scenario_fields(tmp_path, '[terrain]\nkind = "hills"\n')
+    with pytest.raises(TerrainError) as exc:
+        terrain_from_config(f, tmp_path)
+    assert exc.value.field == "terrain.kind"
+    assert str(exc.value).endswith("terrain.kind: unknown value 'hills'; expected one of: "
+                                   "flat, bumps, annulus_bumps, grid, test_ramp")
+
+
+def test_register_terrain_refuses_a_taken_or_empty_kind(ramp_kind):
+    shipped = TERRAIN_FACTORIES["flat"]
+    for kind in ("flat", ramp_kind):
+        with pytest.raises(TerrainError, match=f"terrain kind '{kind}' is already registered"):
+            register_terrain(kind, ramp_from_table)
+    assert TERRAIN_FACTORIES["flat"] is shipped
+    with pytest.raises(TerrainError, match="register_terrain: kind: expected a non-empty"):
+        register_terrain("", ramp_from_table)
+
+    def steeper(table: TerrainTable) -> Ramp:
+        return Ramp(2 * table.fields.float("slope"))
+
+    register_terrain(ramp_kind, steeper, replace=True)
+    assert TERRAIN_FACTORIES[ramp_kind] is steeper

@@ -25,6 +25,7 @@ Terrain``) plus one :func:`register_terrain` call.
 """
 
 from hybrid_qp.sim.terrain.base import Terrain, TerrainBase, surface_normal
+from hybrid_qp.sim.terrain.bump_tables import MAX_BUMP_TRIES
 from hybrid_qp.sim.terrain.bumps import (
     BUMP_SLOPE_FACTOR,
     MAX_BUMP_HEIGHT,
@@ -36,12 +37,7 @@ from hybrid_qp.sim.terrain.bumps import (
 from hybrid_qp.sim.terrain.config import TerrainMaps, terrain_from_config, terrain_maps_from_config
 from hybrid_qp.sim.terrain.error import MAX_MAP_ERROR_MODES, TerrainWithError
 from hybrid_qp.sim.terrain.flat import FlatTerrain
-from hybrid_qp.sim.terrain.generate import (
-    MAX_BUMP_TRIES,
-    MAX_N_BUMPS,
-    annulus_bumps,
-    generate_bumps,
-)
+from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, annulus_bumps, generate_bumps
 from hybrid_qp.sim.terrain.grid import (
     GRID_FORMATS,
     MIN_GRID_POINTS,

@@ -33,16 +33,14 @@ from hybrid_qp.sim.terrain.bumps import (
     BumpTerrain,
 )
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder
-from hybrid_qp.sim.terrain.generate import (
-    MAX_BUMP_TRIES,
-    MAX_N_BUMPS,
-    annulus_bumps,
-    generate_bumps,
-)
+from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, annulus_bumps, generate_bumps
 from hybrid_qp.sim.terrain.registry import TerrainTable
 from hybrid_qp.sim.terrain.zones import FlatAnnulus
 
-__all__ = ["annulus_bumps_from_table", "bumps_from_table"]
+__all__ = ["MAX_BUMP_TRIES", "annulus_bumps_from_table", "bumps_from_table"]
+
+MAX_BUMP_TRIES = 10**6
+"""Largest ``max_tries`` a ``[terrain]`` table may ask for (bounds the generation time)."""
 
 
 def _field_error(f: Fields, rename: dict[str, str] | None = None) -> ArgErrorBuilder:

@@ -132,7 +132,7 @@ class BumpTerrain(TerrainBase):
     def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
         if isinstance(x, (float, int, np.floating)) and isinstance(y, (float, int, np.floating)):
             hs = self.base
-            for _dx, _dy, ws, H, _ir2 in self._scalar_terms(float(x), float(y)):
+            for _, _, ws, H, _ in self._scalar_terms(float(x), float(y)):
                 hs += H * ws * ws * ws
             return float(hs)
         xa, _, scalar = as_xy(x, y)

@@ -33,12 +33,10 @@ from hybrid_qp.sim.terrain.bumps import (
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder, arg_error, check_seed, is_real
 from hybrid_qp.sim.terrain.zones import FlatAnnulus, FlatZone, flat_zones
 
-__all__ = ["MAX_BUMP_TRIES", "MAX_N_BUMPS", "annulus_bumps", "generate_bumps"]
+__all__ = ["MAX_N_BUMPS", "annulus_bumps", "generate_bumps"]
 
 MAX_N_BUMPS = 1000
 """Most bumps a generator places (rejection sampling costs O(n_bumps^2) tries)."""
-MAX_BUMP_TRIES = 10**6
-"""Largest ``max_tries`` a ``[terrain]`` table may ask for (bounds the generation time)."""
 
 
 @dataclass(frozen=True)
