@@ -679,14 +679,14 @@ def test_closure_jacobians_match_finite_differences(silo4_model, mode):
     rng = np.random.default_rng(2)
     s = plant.settle(rpy_pose([0.05, -0.02, 0.3], [0.03, -0.02, 0.4]), m.q0, mode)
     q = s.qj + 0.05 * (np.array(m.roles) != "wheel") * rng.standard_normal(m.n_joints)
-    st = plant._stance([0, 1, 2, 3], mode, "test")
-    plant._targets(s, st, mode)
+    st = plant.contacts.stance([0, 1, 2, 3], mode, "test")
+    plant.contacts.targets(s, st, mode)
     if mode == "rolling":
         st.adv = np.column_stack([rng.uniform(0.0, 0.01, 4), np.zeros(4)])
     soft = (True,) * 4
-    pr = plant._prepare(q, st, soft)
+    pr = plant.closure.prepare(q, st, soft)
     T = s.T_world_B * pin.exp6(0.01 * rng.standard_normal(6))
-    ev = plant._evaluate(T, q, st, pr, jac=True)
+    ev = plant.closure.evaluate(T, q, st, pr, jac=True)
     n = pr.n
     assert n == (6 if mode == "rolling" else 18)
     h = 1e-6
@@ -698,7 +698,7 @@ def test_closure_jacobians_match_finite_differences(silo4_model, mode):
             Tp = T * pin.exp6(sgn * dx[:6])
             qp = q.copy()
             qp[pr.free_idx] += sgn * dx[6:]
-            e = plant._evaluate(Tp, qp, st, pr, jac=False)
+            e = plant.closure.evaluate(Tp, qp, st, pr, jac=False)
             vals.append(np.concatenate([e.gap, e.res]))
         fd = (vals[0] - vals[1]) / (2 * h)
         np.testing.assert_allclose(np.concatenate([ev.C[:, c], ev.A[:, c]]), fd, atol=2e-7,

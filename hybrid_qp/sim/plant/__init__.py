@@ -1,0 +1,35 @@
+"""The simulated robot: joint integration plus the plant's own nonlinear contact closure.
+
+One concept per module, upstream first:
+
+* :mod:`~hybrid_qp.sim.plant.options`: :class:`PlantOptions` (tolerances, faults) and
+  :data:`LIMIT_TOL`;
+* :mod:`~hybrid_qp.sim.plant.state`: what the plant returns (:class:`PlantState`,
+  :class:`PlantStep`, :class:`Measurement`);
+* :mod:`~hybrid_qp.sim.plant.arguments`: checks of the public methods' arguments;
+* :mod:`~hybrid_qp.sim.plant.kinematics`: the plant's own forward kinematics;
+* :mod:`~hybrid_qp.sim.plant.contact`: the wheel and foot contact model (stance sets, disc
+  contact points, normals, tangent bases, soft targets, mode and stance changes);
+* :mod:`~hybrid_qp.sim.plant.closure`: residuals, Jacobians and the Gauss-Newton solve;
+* :mod:`~hybrid_qp.sim.plant.support`: the support polygon and the choice of the support
+  triple;
+* :mod:`~hybrid_qp.sim.plant.plant`: :class:`Plant`, which integrates the joints and calls
+  the above.
+"""
+
+from hybrid_qp.sim.plant.options import LIMIT_TOL, PlantOptions
+from hybrid_qp.sim.plant.plant import Plant
+from hybrid_qp.sim.plant.state import MODES, ContactNormals, Measurement, PlantState, PlantStep
+from hybrid_qp.sim.plant.support import support_margin
+
+__all__ = [
+    "LIMIT_TOL",
+    "MODES",
+    "ContactNormals",
+    "Measurement",
+    "Plant",
+    "PlantOptions",
+    "PlantState",
+    "PlantStep",
+    "support_margin",
+]

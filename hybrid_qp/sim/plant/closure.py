@@ -1,0 +1,350 @@
+"""The contact closure: a Gauss-Newton solve of the body pose (and passive joints) that puts
+a chosen set of contacts on the terrain while the others follow their soft targets.
+
+Unknowns: the body pose increment ``xi`` (6, LOCAL twist: ``T <- T exp6(xi)``), then, in
+walking, the passive joints of the carrying legs (3 each for SILO4's spherical wrist);
+passive joints of swing and lifted legs are held. Rows (contacts in stance order, see
+:mod:`hybrid_qp.sim.plant.contact` for the contact model):
+
+* **hard** (to ``hard_tol``): the gap of each contact of the hard set is 0;
+* **soft** (least squares), per soft contact: two tangential rows (wheels: rolling and
+  lateral advance of the carrier-fixed point at the previous contact, minus the commanded
+  advance; feet: the tangential mismatch ``B (p - p_F)`` to the foothold), then, for feet,
+  three orientation rows ``w_rot * log3(R_F^T R_E)`` ([m/rad] x [rad]: the rim displacement
+  of a rotated foot of size ``w_rot``); in ``Plant.settle`` three rows holding the body
+  ``(x, y, yaw)`` follow.
+
+Without passive unknowns the contact frames are rigid in B during the solve, so an
+iteration needs no kinematics call; the body-twist columns are analytic.
+
+Solve
+-----
+Each step solves the KKT system of ``min |A dx + r|^2 + mu^2 |dx|^2  s.t.  C dx = -g``
+(soft residuals ``r``, gaps ``g`` of the hard contacts; the Levenberg-Marquardt damping
+``mu`` makes the step minimum-norm where the problem is redundant), so the hard constraints
+converge quadratically to ``hard_tol`` while the soft ones are minimised. It stops when a
+step is below ``step_tol``, or after a step below :data:`LIGHT_STEP` when a residual-only
+evaluation confirms the hard constraints and matches the linear prediction of the soft
+residuals to ``step_tol`` (the next step would be negligible). Passive joints stay in their
+limits: a joint that a step would push out is clamped and frozen for the rest of the solve
+(active set); the foot then slips. A solve that moves the body by more than
+:data:`DIVERGED` in total has failed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, cast
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dgesv as _dgesv
+
+from hybrid_qp.geometry import cross3
+from hybrid_qp.robot.model import KinematicsModel
+from hybrid_qp.sim.plant.contact import Contacts, Stance
+from hybrid_qp.sim.plant.kinematics import PlantKinematics
+from hybrid_qp.sim.plant.options import PlantOptions
+from hybrid_qp.sim.terrain import Terrain
+
+__all__ = ["DIVERGED", "LIGHT_STEP", "Closure", "ClosureSetup", "ClosureSolution",
+           "Residuals"]
+
+DIVERGED = 1.0  # [m or rad]: a closure that moves the body more than this in one step failed
+LIGHT_STEP = 3e-5  # [m or rad]: after a smaller Gauss-Newton step, check without Jacobians
+
+
+@dataclass
+class ClosureSetup:
+    """What one closure solve keeps fixed: soft rows, their targets, the unknowns.
+
+    Soft rows: two tangential rows per soft contact (rank ``s`` among the soft contacts ->
+    rows ``2s, 2s+1``), then, for feet, three orientation rows each (``2 ns + 3 s``).
+    Unknowns: the body increment (6), then the passive joints of the free contacts.
+    """
+
+    soft_idx: np.ndarray            # (ns,) positions of the soft contacts (none in settle)
+    ms: int                         # number of soft rows
+    M: np.ndarray                   # (ns, 3) as in Stance, restricted to the soft contacts
+    P: np.ndarray                   # (ns, 3)   (unused arrays are zeros)
+    Dirs: np.ndarray                # (ns, 2, 3)
+    adv: np.ndarray                 # (ns, 2)
+    RF: np.ndarray                  # (ns, 3, 3)
+    free: tuple[bool, ...]          # per contact: its passive joints are unknowns
+    blocks: list[tuple[int, int, np.ndarray, Any]]  # free contact: (j, s, cols, ix rows/cols)
+    n: int                          # number of unknowns
+    free_idx: np.ndarray            # qj indices of the passive unknowns (column order)
+    rigid: tuple[np.ndarray, np.ndarray] | None  # contact frames in B (no passive unknowns)
+    anchor: tuple[float, float, float] | None    # body (x, y, yaw) target: last 3 soft rows
+
+
+@dataclass
+class Residuals:
+    """Residuals at one iterate (contacts in stance order; soft rows as in ClosureSetup)."""
+
+    gap: np.ndarray                 # (k,) contact height above the terrain [m]
+    point: np.ndarray               # (k, 3) contact points in W
+    R: np.ndarray                   # (k, 3, 3) frame rotations (carrier / leg-end)
+    p: np.ndarray                   # (k, 3) frame origins
+    res: np.ndarray                 # (ms,) soft residuals
+    normal: np.ndarray | None = None  # (k, 3) wheels: terrain normals at the contacts
+    C: np.ndarray | None = None     # (k, n) d gap / d unknowns
+    A: np.ndarray | None = None     # (ms, n) d res / d unknowns
+
+
+@dataclass
+class ClosureSolution:
+    """One closure solve: the configuration reached and how (support fields filled by
+    :func:`hybrid_qp.sim.plant.support.select_support`)."""
+
+    T: pin.SE3
+    qj: np.ndarray
+    converged: bool
+    finite: bool
+    iterations: int
+    hard_max: float
+    ev: Residuals
+    soft: tuple[bool, ...]
+    carrying: tuple[int, ...] = ()
+    penetration: float = 0.0
+    margin: float = math.inf
+
+
+class Closure:
+    """Residuals, Jacobians and the Gauss-Newton solve of the contact closure.
+
+    Args:
+        model: The kinematics model (joint limits).
+        terrain: The true terrain.
+        kinematics: The plant's forward kinematics.
+        contacts: The wheel and foot contact model.
+        options: Tolerances.
+    """
+
+    def __init__(self, model: KinematicsModel, terrain: Terrain, kinematics: PlantKinematics,
+                 contacts: Contacts, options: PlantOptions) -> None:
+        self.model = model
+        self.terrain = terrain
+        self.kin = kinematics
+        self.contacts = contacts
+        self.options = options
+
+    def prepare(self, qj: np.ndarray, st: Stance, soft: tuple[bool, ...]) -> ClosureSetup:
+        """Restrict the targets to the soft contacts and lay out the unknowns."""
+        si = np.flatnonzero(np.array(soft, dtype=bool)) if soft and st.target \
+            else np.zeros(0, dtype=int)
+        ns = si.size
+        foot = st.kind == "foot"
+        free = tuple(bool(soft[j] and foot and st.passive[j].size) for j in range(st.k))
+        blocks: list[tuple[int, int, np.ndarray, Any]] = []
+        n = 6
+        for s, j in enumerate(si):
+            if free[j]:
+                cols = np.arange(n, n + st.passive[j].size)
+                rows = np.array([2 * s, 2 * s + 1, 2 * ns + 3 * s, 2 * ns + 3 * s + 1,
+                                 2 * ns + 3 * s + 2])
+                blocks.append((int(j), s, cols, np.ix_(rows, cols)))
+                n += cols.size
+        free_idx = np.concatenate([st.passive[b[0]] for b in blocks]) if blocks \
+            else np.zeros(0, dtype=int)
+        rigid = None
+        if not blocks:
+            self.kin.forward(pin.SE3.Identity(), qj)
+            rigid = self.kin.frames(st.fids)
+
+        def sub(a: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+            return np.zeros((ns,) + shape) if a is None else a[si]
+
+        ms = (5 if foot else 2) * ns if st.target else 0
+        return ClosureSetup(soft_idx=si, ms=ms + (3 if st.anchor is not None else 0),
+                            M=sub(st.M, (3,)), P=sub(st.P, (3,)), Dirs=sub(st.Dirs, (2, 3)),
+                            adv=sub(st.adv, (2,)), RF=sub(st.RF, (3, 3)), free=free,
+                            blocks=blocks, n=n, free_idx=free_idx, rigid=rigid,
+                            anchor=st.anchor)
+
+    def evaluate(self, T: pin.SE3, qj: np.ndarray, st: Stance, pr: ClosureSetup,
+                 jac: bool) -> Residuals:
+        """Gaps, soft residuals and (``jac``) their Jacobians at ``(T, qj)``.
+
+        Without passive unknowns the contact frames are rigid in B during the solve
+        (``pr.rigid``): no kinematics call per iteration. Body-twist columns are analytic:
+        a world point ``x`` moving with the body has ``d(d.x)/dxi = [d_B, x_B x d_B]`` with
+        ``d_B = R_B^T d`` and ``x_B = R_B^T (x - p_B)``.
+        """
+        M, D = self.kin.model, self.kin.data
+        R_B, t_B = T.rotation, T.translation
+        if pr.rigid is not None:
+            Rs = np.matmul(R_B, pr.rigid[0])
+            ps = pr.rigid[1] @ R_B.T + t_B
+        else:
+            q = self.kin.full_q(qj, T)
+            if jac:
+                pin.computeJointJacobians(M, D, q)
+                pin.updateFramePlacements(M, D)
+            else:
+                pin.framesForwardKinematics(M, D, q)
+            Rs, ps = self.kin.frames(st.fids)
+        si = pr.soft_idx
+        ns = si.size
+        wheel = st.kind == "wheel"
+        if wheel:
+            point, n, h = self.contacts.disc_contacts(ps, Rs[:, :, 2], st.radii, st.legs)
+            gap = point[:, 2] - h
+            X = np.einsum("kij,kj->ki", Rs[si], pr.M) + ps[si] if ns else ps[si]
+        else:
+            point = ps
+            gap = ps[:, 2] - np.asarray(self.terrain.height(ps[:, 0], ps[:, 1]), dtype=float)
+            X = ps[si]
+        res = np.empty(pr.ms)
+        Re_all = []
+        if ns:
+            r2 = np.einsum("kij,kj->ki", pr.Dirs, X - pr.P)
+            if wheel:
+                r2 -= pr.adv
+            res[:2 * ns] = r2.ravel()
+            if not wheel:
+                wr = self.options.w_rot
+                for s, j in enumerate(si):
+                    Re = pr.RF[s].T @ Rs[j]
+                    Re_all.append(Re)
+                    res[2 * ns + 3 * s:2 * ns + 3 * s + 3] = wr * pin.log3(Re)
+        if pr.anchor is not None:
+            rpy = pin.rpy.matrixToRpy(R_B)
+            dyaw = math.remainder(float(rpy[2]) - pr.anchor[2], 2.0 * math.pi)
+            res[-3:] = (t_B[0] - pr.anchor[0], t_B[1] - pr.anchor[1], dyaw)
+        normal = n if wheel else None
+        if not jac:
+            return Residuals(gap, point, Rs, ps, res, normal)
+        if wheel:
+            nh = n / n[:, 2:3]
+        else:
+            gx, gy = self.terrain.gradient(ps[:, 0], ps[:, 1])
+            nh = np.empty((st.k, 3))
+            nh[:, 0] = -np.asarray(gx, dtype=float)
+            nh[:, 1] = -np.asarray(gy, dtype=float)
+            nh[:, 2] = 1.0
+            normal = nh / np.sqrt(np.einsum("ij,ij->i", nh, nh))[:, None]
+        # body columns of the k gap rows and the 2 ns tangential rows, in one batch
+        k = st.k
+        if ns:
+            dirs = np.concatenate([nh, pr.Dirs.reshape(-1, 3)]) @ R_B
+            pts = (np.concatenate([point, np.repeat(X, 2, axis=0)]) - t_B) @ R_B
+        else:
+            dirs = nh @ R_B
+            pts = (point - t_B) @ R_B
+        C = np.zeros((k, pr.n))
+        A = np.zeros((pr.ms, pr.n))
+        C[:, :3] = dirs[:k]
+        C[:, 3:6] = cross3(pts[:k], dirs[:k])
+        if ns:
+            A[:2 * ns, :3] = dirs[k:]
+            A[:2 * ns, 3:6] = cross3(pts[k:], dirs[k:])
+        Jl_all = []
+        for s, j in enumerate(si if not wheel else ()):
+            Jl = self.options.w_rot * (pin.Jlog3(Re_all[s]) @ Rs[j].T)  # d(w e)/d(omega_W)
+            Jl_all.append(Jl)
+            A[2 * ns + 3 * s:2 * ns + 3 * s + 3, 3:6] = Jl @ R_B
+        if pr.anchor is not None:
+            A[-3:-1, :3] = R_B[:2]
+            A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
+        for j, s, cols, ix in pr.blocks:
+            J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
+            Jp = Rs[j] @ J6[:3]
+            C[j, cols] = nh[j] @ Jp
+            A[ix] = np.vstack([pr.Dirs[s] @ Jp, Jl_all[s] @ (Rs[j] @ J6[3:])])
+        return Residuals(gap, point, Rs, ps, res, normal, C, A)
+
+    def geometry(self, T: pin.SE3, qj: np.ndarray, st: Stance) -> Residuals:
+        """Contact points, gaps and frames at a configuration (no residuals)."""
+        return self.evaluate(T, qj, st, self.prepare(qj, st, (False,) * st.k), jac=False)
+
+    def solve(self, T0: pin.SE3, qj0: np.ndarray, st: Stance, hard: tuple[int, ...],
+              soft: tuple[bool, ...]) -> ClosureSolution:
+        """Solve the closure: contact ``j`` hard for ``j in hard``, soft where ``soft[j]``.
+
+        Starts at ``(T0, qj0)``, the passive unknowns moved by ``st.dq_guess`` (module
+        docstring, *Solve*).
+        """
+        o = self.options
+        T = pin.SE3(T0)
+        qj = qj0.copy()
+        pr = self.prepare(qj, st, soft)
+        n = pr.n
+        fi = pr.free_idx
+        lo, hi = self.model.lower[fi], self.model.upper[fi]
+        if fi.size:
+            if st.dq_guess is not None:
+                qj[fi] += st.dq_guess[fi]
+            qj[fi] = np.clip(qj[fi], lo, hi)
+        frozen = np.zeros(n, dtype=bool)
+        hr = np.array(hard, dtype=int)
+        nc = hr.size
+        K = np.zeros((n + nc, n + nc))
+        rhs = np.zeros(n + nc)
+        mu2I = o.damping ** 2 * np.eye(n)
+        last_step = math.inf
+        moved = 0.0
+        it = 0
+        while True:
+            ev = self.evaluate(T, qj, st, pr, jac=True)
+            g = ev.gap[hr]
+            hard_max = float(np.max(np.abs(g))) if nc else 0.0
+            if not (math.isfinite(hard_max) and math.isfinite(float(ev.res @ ev.res))
+                    and np.isfinite(ev.point).all()):
+                return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
+            if hard_max <= o.hard_tol and last_step <= o.step_tol:
+                return ClosureSolution(T, qj, True, True, it, hard_max, ev, soft)
+            if it >= o.max_iter:
+                return ClosureSolution(T, qj, False, True, it, hard_max, ev, soft)
+            A = cast(np.ndarray, ev.A)  # a Jacobian evaluation
+            C = cast(np.ndarray, ev.C)[hr]
+            if frozen.any():
+                A[:, frozen] = 0.0
+                C[:, frozen] = 0.0
+            K[:n, :n] = A.T @ A + mu2I
+            if frozen.any():
+                fz = np.flatnonzero(frozen)
+                K[fz, fz] = 1.0
+            K[:n, n:] = C.T
+            K[n:, :n] = C
+            rhs[:n] = A.T @ ev.res
+            rhs[n:] = g
+            _lu, _piv, x, info = _dgesv(K, rhs)
+            if info != 0:  # singular KKT matrix (degenerate support): least squares
+                x = np.linalg.lstsq(K, rhs, rcond=None)[0]
+            dx = -x[:n]
+            step = float(np.max(np.abs(dx)))
+            if not math.isfinite(step):
+                return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
+            if step <= o.step_tol and hard_max <= o.hard_tol:
+                return ClosureSolution(T, qj, True, True, it + 1, hard_max, ev, soft)
+            if step > o.max_step:
+                dx *= o.max_step / step
+                step = o.max_step
+            T = T * pin.exp6(dx[:6])
+            clamped = False
+            if fi.size:
+                qn = qj[fi] + dx[6:]
+                ql = np.clip(qn, lo, hi)
+                qj[fi] = ql
+                hit = ql != qn
+                clamped = bool(hit.any())
+                frozen[6:] |= hit
+            moved += step
+            last_step = step
+            it += 1
+            if moved > DIVERGED:
+                ev = self.evaluate(T, qj, st, pr, jac=False)
+                return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
+            if step <= LIGHT_STEP and not clamped:
+                # small step: if the residuals are what the linear model predicted, the step
+                # reached the optimum (GN's next step would be below step_tol)
+                pred = ev.res + A @ dx
+                ev_l = self.evaluate(T, qj, st, pr, jac=False)
+                hm = float(np.max(np.abs(ev_l.gap[hr]))) if nc else 0.0
+                if hm <= o.hard_tol and (not pred.size or float(
+                        np.max(np.abs(ev_l.res - pred))) <= o.step_tol):
+                    if ev_l.normal is None:  # feet: normals of the last full evaluation
+                        ev_l.normal = ev.normal
+                    return ClosureSolution(T, qj, True, True, it, hm, ev_l, soft)

@@ -1,0 +1,149 @@
+"""Support selection: which stance contacts carry the robot, and the support polygon.
+
+A rigid robot with locked legs cannot in general touch with four or more contacts on uneven
+ground (or with unequal legs), so the closure makes three of them hard (a *support
+triple*); every other stance contact either touches within ``touch_tol`` (it then carries
+too) or is **lifted** (gap > ``touch_tol``).
+
+With three or fewer stance legs all of them are hard. With more, triples are tried: first
+those made of legs that carried the robot at the previous step, largest triangle first,
+then the others. A triple is accepted when the solve converges, no other stance contact
+penetrates the terrain by more than ``touch_tol`` and the ground projection of the centre of
+mass lies inside the support polygon (convex hull of the carrying contacts) within
+``com_tol``. If no triple passes, the one without penetration with the largest CoM margin
+is used (the robot is then tipping; the runner's stability check decides). For a
+quadrilateral this reproduces statics: the robot rocks on its "high" diagonal and rests on
+the triangle that holds the CoM. Soft (no-slip) rows are kept only for legs that carried at
+the previous step: a leg touching down has none in that step (it lands where it lands).
+
+Points are world xy [m]; polygons are counter-clockwise.
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import combinations
+
+import numpy as np
+import pinocchio as pin
+
+from hybrid_qp.sim.plant.closure import Closure, ClosureSolution
+from hybrid_qp.sim.plant.contact import Stance
+
+__all__ = ["candidate_triples", "convex_hull", "select_support", "support_margin",
+           "triangle_area"]
+
+
+def convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
+    """Convex hull, counter-clockwise, of (k, 2) points (monotone chain)."""
+    pts = sorted({(float(x), float(y)) for x, y in points})
+    if len(pts) <= 2:
+        return pts
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    return half(pts)[:-1] + half(pts[::-1])[:-1]
+
+
+def support_margin(points_xy: np.ndarray, com_xy: np.ndarray) -> float:
+    """Signed distance [m] of ``com_xy`` (2,) inside the convex hull of ``points_xy`` (k, 2).
+
+    Positive inside, negative outside; ``-inf`` for fewer than three non-collinear points.
+    """
+    h = convex_hull(np.asarray(points_xy, dtype=float))
+    if len(h) < 3:
+        return -math.inf
+    cx, cy = float(com_xy[0]), float(com_xy[1])
+    margin = math.inf
+    for (px, py), (qx, qy) in zip(h, h[1:] + h[:1]):
+        ex, ey = qx - px, qy - py
+        margin = min(margin, (ex * (cy - py) - ey * (cx - px)) / math.hypot(ex, ey))
+    return margin
+
+
+def triangle_area(p: np.ndarray) -> float:
+    """Area [m^2] of the triangle of the xy parts of the rows of ``p`` (3, >=2)."""
+    return 0.5 * abs((p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1])
+                     - (p[1, 1] - p[0, 1]) * (p[2, 0] - p[0, 0]))
+
+
+def candidate_triples(ref_points: np.ndarray, carried: set[int]) -> list[tuple[int, ...]]:
+    """The hard sets to try, in order, for ``k`` contacts at ``ref_points`` (k, >=2).
+
+    ``k <= 3``: all contacts. Otherwise the triples (of area > 1e-6 m^2, unless none is),
+    those within ``carried`` (contact positions) first, each group largest first.
+    """
+    k = len(ref_points)
+    if k <= 3:
+        return [tuple(range(k))]
+    triples = list(combinations(range(k), 3))
+    areas = {tr: triangle_area(ref_points[list(tr)]) for tr in triples}
+    big = [tr for tr in triples if areas[tr] > 1e-6] or triples
+    return sorted(big, key=lambda tr: (not set(tr) <= carried, -areas[tr]))
+
+
+def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
+                   prev_support: set[int], ref_points: np.ndarray
+                   ) -> tuple[ClosureSolution, int]:
+    """Pick the support triple and solve (module docstring).
+
+    Args:
+        closure: The closure to solve with.
+        T0, qj0: Start configuration (joints already integrated).
+        st: The stance contacts (soft constraints only where ``st.target``).
+        prev_support: Legs that carried the robot at the previous step.
+        ref_points: (k, 3) the contacts' previous positions (to order the triples).
+
+    Returns:
+        The chosen solution (``carrying``, ``penetration`` and ``margin`` filled) and the
+        Gauss-Newton iterations spent in total.
+    """
+    o = closure.options
+    k = st.k
+    legs = st.legs.tolist()
+    # soft (no-slip) rows for the legs that carried at the previous step; a leg touching
+    # down this step has none (it is re-planted where it lands)
+    carried = {j for j in range(k) if legs[j] in prev_support}
+    total = 0
+    best: ClosureSolution | None = None
+    best_key: tuple[float, ...] = ()
+    for tri in candidate_triples(ref_points, carried):
+        others = [j for j in range(k) if j not in tri]
+        keep = set(carried)
+        for attempt in range(3):
+            soft = tuple(st.target and j in keep for j in range(k))
+            sol = closure.solve(T0, qj0, st, tri, soft)
+            total += sol.iterations
+            if not sol.finite:
+                break
+            gone = {j for j in keep if j not in tri
+                    and abs(float(sol.ev.gap[j])) > o.touch_tol}
+            if not gone or attempt == 2:
+                break
+            keep -= gone
+        touching = {j for j in others if abs(float(sol.ev.gap[j])) <= o.touch_tol} \
+            if sol.finite else set()
+        sol.carrying = tuple(sorted(set(tri) | touching))
+        if not sol.finite:
+            key: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        else:
+            sol.penetration = max([0.0] + [-float(sol.ev.gap[j]) for j in others])
+            ok_pen = sol.penetration <= o.touch_tol
+            if k > 3 and ok_pen and len(sol.carrying) < k:
+                com = closure.kin.com(sol.T, sol.qj)
+                sol.margin = support_margin(sol.ev.point[list(sol.carrying), :2], com)
+            if sol.converged and ok_pen and sol.margin >= -o.com_tol:
+                return sol, total
+            key = (1.0, float(ok_pen), sol.margin if ok_pen else -sol.penetration,
+                   float(sol.converged))
+        if best is None or key > best_key:
+            best, best_key = sol, key
+    assert best is not None  # candidate_triples is never empty
+    return best, total
