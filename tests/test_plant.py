@@ -18,7 +18,15 @@ from scipy.optimize import fsolve, minimize_scalar
 
 from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.robot import KinematicsModel
-from hybrid_qp.sim.plant import Measurement, Plant, PlantOptions, PlantState, support_margin
+from hybrid_qp.sim.plant import (
+    LIMIT_TOL,
+    Measurement,
+    Plant,
+    PlantOptions,
+    PlantState,
+    support_margin,
+)
+from hybrid_qp.sim.plant.support import candidate_triples
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
 
 R_WHEEL = 0.06  # SILO4 wheel radius [m]
@@ -718,6 +726,37 @@ def test_support_margin_closed_forms():
     assert support_margin(tri[:2], np.array([1.0, 0.0])) == -math.inf
 
 
+def test_candidate_triples_order():
+    # a 2 x 1 rectangle: every triple has area 1; contact 3 did not carry
+    pts = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    assert candidate_triples(pts[:3], set()) == [(0, 1, 2)]
+    order = candidate_triples(pts, {0, 1, 2})
+    assert order[0] == (0, 1, 2) and sorted(order) == [(0, 1, 2), (0, 1, 3), (0, 2, 3),
+                                                       (1, 2, 3)]
+    # a thin triangle comes after the larger ones of its group
+    pts[3] = [1.0, 0.01]
+    order = candidate_triples(pts, {0, 1, 2, 3})
+    assert order[-1] == (0, 1, 3) and order[0] == (0, 1, 2)
+
+
+@pytest.mark.parametrize("mode", ["rolling", "walking"])
+def test_copy_steps_like_the_original(silo4_model, mode):
+    """The normals a step keeps for the next one are held on the state: stepping from a copy
+    gives the same numbers, bit for bit, as stepping from the state the plant returned."""
+    m = silo4_model
+    qd = forward_rates(m, 2.0) if mode == "rolling" \
+        else np.where(np.array(m.roles) == "active", 0.1, 0.0)
+    plants = [Plant(m, bumps()), Plant(m, bumps())]
+    states = [p.settle(rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.2]), m.q0, mode) for p in plants]
+    for _ in range(3):
+        states = [plants[0].step(states[0], qd, DT).state,
+                  plants[1].step(states[1].copy(), qd, DT).state]
+        assert states[0].normals is not None
+    np.testing.assert_array_equal(states[0].T_world_B.homogeneous,
+                                  states[1].T_world_B.homogeneous)
+    np.testing.assert_array_equal(states[0].qj, states[1].qj)
+
+
 def test_state_copy_is_deep(silo4_model):
     m = silo4_model
     plant = Plant(m, FlatTerrain())
@@ -735,12 +774,21 @@ def test_state_copy_is_deep(silo4_model):
     ({"hard_tol": 0.0}, "hard_tol"), ({"imu_noise": -1.0}, "imu_noise"),
     ({"max_iter": 0}, "max_iter"), ({"damping": math.nan}, "damping"),
     ({"stuck_start": 1.0, "stuck_end": 0.5}, "stuck_end"), ({"faults": 1}, "faults"),
-    ({"stuck_joint": 3}, "stuck_joint"),
+    ({"stuck_joint": 3}, "stuck_joint"), ({"contact_iter": 2.0}, "contact_iter"),
+    ({"stuck_start": math.inf}, "stuck_start"), ({"w_rot": "0.1"}, "w_rot"),
 ])
 def test_bad_options_raise_config_error(kwargs, field):
     with pytest.raises(ConfigError) as exc:
         PlantOptions(**kwargs)
     assert exc.value.field == field and exc.value.source == "PlantOptions"
+    assert exc.value.value == kwargs[field] or math.isnan(kwargs[field])
+    assert f"PlantOptions: {field}: " in str(exc.value) and repr(kwargs[field]) in str(exc.value)
+
+
+def test_options_accept_numpy_scalars_and_an_endless_stuck_window():
+    o = PlantOptions(max_iter=np.int64(5), hard_tol=np.float64(1e-8), faults=np.bool_(False),
+                     stuck_joint="leg1/knee", stuck_start=2.0)
+    assert o.max_iter == 5 and o.stuck_end == math.inf and LIMIT_TOL == 1e-9
 
 
 def test_bad_arguments_raise_config_error(silo4_model):

@@ -34,8 +34,10 @@ plane there, and orientation.
 
 Mode and stance changes (at the start of a step, at the previous configuration)
 --------------------------------------------------------------------------------
-rolling -> walking plants every stance leg's current leg-end pose, snapped onto the terrain
-(``z = h(x, y)``), as its foothold; walking -> rolling drops the footholds. In walking a leg
+rolling -> walking locks the wheels and plants every stance leg's current leg-end pose,
+snapped onto the terrain (``z = h(x, y)``), as its foothold; walking -> rolling unlocks the
+wheels, locks the passive joints where they are and drops the footholds (the joint locks are
+the plant's integration, :mod:`~hybrid_qp.sim.plant.plant`). In walking a leg
 leaving stance releases its foothold; a leg entering stance plants one at its current
 leg-end pose snapped onto the terrain (a foot above the ground stays lifted until it
 touches).

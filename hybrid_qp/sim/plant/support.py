@@ -83,7 +83,7 @@ def candidate_triples(ref_points: np.ndarray, carried: set[int]) -> list[tuple[i
     k = len(ref_points)
     if k <= 3:
         return [tuple(range(k))]
-    triples = list(combinations(range(k), 3))
+    triples: list[tuple[int, ...]] = list(combinations(range(k), 3))
     areas = {tr: triangle_area(ref_points[list(tr)]) for tr in triples}
     big = [tr for tr in triples if areas[tr] > 1e-6] or triples
     return sorted(big, key=lambda tr: (not set(tr) <= carried, -areas[tr]))
