@@ -46,7 +46,7 @@ from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.plant.contact import Contacts, Stance
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.options import PlantOptions
-from hybrid_qp.sim.terrain import Terrain
+from hybrid_qp.sim.terrain import Terrain, surface_normal
 
 __all__ = ["DIVERGED", "LIGHT_STEP", "Closure", "ClosureSetup", "ClosureSolution",
            "Residuals"]
@@ -224,7 +224,7 @@ class Closure:
             nh[:, 0] = -np.asarray(gx, dtype=float)
             nh[:, 1] = -np.asarray(gy, dtype=float)
             nh[:, 2] = 1.0
-            normal = nh / np.sqrt(np.einsum("ij,ij->i", nh, nh))[:, None]
+            normal = surface_normal(gx, gy)
         # body columns of the k gap rows and the 2 ns tangential rows, in one batch
         k = st.k
         if ns:

@@ -49,16 +49,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike
 
 from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.geometry import cross3
 from hybrid_qp.robot.model import KinematicsModel, LimbIndex
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.state import PlantState
-from hybrid_qp.sim.terrain import Terrain
+from hybrid_qp.sim.terrain import Terrain, surface_normal
 
-__all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "contact_normals", "tangent_bases"]
+__all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "tangent_bases"]
 
 E3 = np.array([0.0, 0.0, 1.0])
 NORMAL_TOL = 1e-6  # wheel contact fixed point: normal change [-] at which it stops
@@ -97,25 +96,6 @@ class Stance:
     @property
     def k(self) -> int:
         return int(self.legs.size)
-
-
-def contact_normals(gx: ArrayLike, gy: ArrayLike) -> np.ndarray:
-    """(k, 3) upward unit normals of ``z = h(x, y)`` from gradient arrays ``gx, gy`` (k,).
-
-    ``(-gx, -gy, 1) / sqrt(1 + gx^2 + gy^2)``: the same normal as
-    :func:`hybrid_qp.sim.terrain.surface_normal`, which normalises with ``np.linalg.norm``
-    instead; the two differ in the last bit, and that difference moves a closed-loop QP
-    run by more than 1e-9 (``eq_residual``, path errors). This form is the one the plant
-    has always used, and 2.5x faster (4 us against 10 us for k = 4).
-    """
-    gxa = np.asarray(gx, dtype=float)
-    gya = np.asarray(gy, dtype=float)
-    n = np.empty((gxa.size, 3))
-    n[:, 0] = -gxa
-    n[:, 1] = -gya
-    n[:, 2] = 1.0
-    n /= np.sqrt(1.0 + gxa * gxa + gya * gya)[:, None]
-    return n
 
 
 def tangent_bases(N: np.ndarray) -> np.ndarray:
@@ -225,7 +205,7 @@ class Contacts:
         for _ in range(self.contact_iter):
             Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
             c = hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
-            nn = contact_normals(*self.terrain.gradient(c[:, 0], c[:, 1]))
+            nn = surface_normal(*self.terrain.gradient(c[:, 0], c[:, 1]))
             same = float(np.max(np.abs(nn - n))) < NORMAL_TOL
             n = nn
             if same:
@@ -260,7 +240,7 @@ class Contacts:
             if state.normals is not None and not new:
                 N = state.normals.at[st.legs]
             else:
-                N = contact_normals(*self.terrain.gradient(st.P[:, 0], st.P[:, 1]))
+                N = surface_normal(*self.terrain.gradient(st.P[:, 0], st.P[:, 1]))
             st.Dirs = tangent_bases(N)
         else:
             Rc, pc = self.kin.frames(st.fids)
@@ -282,7 +262,7 @@ class Contacts:
                 pred = 2.0 * N - state.normals.before[st.legs]
                 self.n_est[st.legs] = pred / np.linalg.norm(pred, axis=1)[:, None]
             else:
-                N = contact_normals(*self.terrain.gradient(P[:, 0], P[:, 1]))
+                N = surface_normal(*self.terrain.gradient(P[:, 0], P[:, 1]))
             t = cross3(Rc[:, :, 2], N)
             t *= (self._sign[st.legs] / np.linalg.norm(t, axis=1))[:, None]
             st.P = P

@@ -62,8 +62,12 @@ def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
         ``(-gx, -gy, 1) / sqrt(1 + gx^2 + gy^2)``, shape ``broadcast(gx, gy).shape + (3,)``.
     """
     gxa, gya = np.broadcast_arrays(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
-    n = np.stack([-gxa, -gya, np.ones_like(gxa)], axis=-1)
-    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.empty(gxa.shape + (3,))
+    n[..., 0] = -gxa
+    n[..., 1] = -gya
+    n[..., 2] = 1.0
+    n /= np.sqrt(1.0 + gxa * gxa + gya * gya)[..., None]
+    return n
 
 
 class TerrainBase(ABC):
