@@ -33,7 +33,6 @@ from run_fixtures import (
 from hybrid_qp.atomic import jsonable, write_json_atomic
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import (
-    LIMIT_TOL,
     compute_metrics,
     solver_ok,
     walking_cycles,
@@ -41,6 +40,7 @@ from hybrid_qp.metrics import (
 )
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model
 from hybrid_qp.rundir import RunData, load_run
+from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 
 DURATION, DT = 20.0, 0.01
 N_ROWS = 2000  # steps k = 1..2000, t = k dt; data row i is step k = i + 1
@@ -355,11 +355,11 @@ def test_tip_over_and_independent_limit_check(tmp_path: Path) -> None:
     assert m["min_margin"] == MARGIN["tip"] and m["tipped_over"] is True
     assert m["q_limit_violation_steps"] == 3
     assert m["q_limit_worst_rad"] == pytest.approx(knee_lower + 3.0, abs=1e-12)
-    # round-off on a limit (below LIMIT_TOL) is reported as the worst excess, not counted
+    # round-off on a limit (below LOGGED_LIMIT_TOL) is reported as the worst excess, not counted
     set_cells(rd, "q:leg1/knee", {20: repr(knee_lower - 5e-7), 21: "-2.0", 22: "-2.0"})
     m = compute_metrics(load_run(rd))
     assert m["q_limit_violation_steps"] == 0
-    assert m["q_limit_worst_rad"] == pytest.approx(5e-7, abs=1e-12) and 5e-7 < LIMIT_TOL
+    assert m["q_limit_worst_rad"] == pytest.approx(5e-7, abs=1e-12) and 5e-7 < LOGGED_LIMIT_TOL
 
 
 def test_interrupted_run_uses_step_time_for_real_time_factor(tmp_path: Path) -> None:

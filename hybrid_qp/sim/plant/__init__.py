@@ -17,10 +17,11 @@ One concept per module, upstream first:
   the above.
 """
 
-from hybrid_qp.sim.plant.options import LIMIT_TOL, PlantOptions
+from hybrid_qp.sim.plant.options import PlantOptions
 from hybrid_qp.sim.plant.plant import Plant
 from hybrid_qp.sim.plant.state import MODES, ContactNormals, Measurement, PlantState, PlantStep
 from hybrid_qp.sim.plant.support import support_margin
+from hybrid_qp.tolerances import LIMIT_TOL
 
 __all__ = [
     "LIMIT_TOL",

@@ -1,4 +1,4 @@
-"""The plant's tolerances and faults: :class:`PlantOptions` and the fixed :data:`LIMIT_TOL`.
+"""The plant's tolerances and faults: :class:`PlantOptions`.
 
 Options are validated once, when built, through :class:`hybrid_qp.config.Fields` (the getters
 every loader uses), so a bad value raises a :class:`~hybrid_qp.exceptions.ConfigError` with
@@ -16,9 +16,8 @@ import numpy as np
 
 from hybrid_qp.config import Fields
 
-__all__ = ["LIMIT_TOL", "PlantOptions"]
+__all__ = ["PlantOptions"]
 
-LIMIT_TOL = 1e-9  # [rad or m] commands this close beyond a limit are clamped, not counted
 
 
 def _plain(value: Any) -> Any:

@@ -13,7 +13,7 @@ Joints (by role, see :mod:`hybrid_qp.robot.description`):
 
 * ``active``: ``q += q_dot_cmd dt``, clamped to ``[lower, upper]``; every clamp counts as a
   limit violation and its excess is reported (``limit_worst``); a command within
-  :data:`~hybrid_qp.sim.plant.options.LIMIT_TOL` of a limit is not a violation. Velocities
+  :data:`~hybrid_qp.tolerances.LIMIT_TOL` of a limit is not a violation. Velocities
   are not saturated (that is the controller's job; metrics can check it).
 * ``wheel``: integrated like active joints in ``rolling`` (unbounded); locked (held) in
   ``walking``, where the locked wheel is the foot.
@@ -70,10 +70,11 @@ from hybrid_qp.sim.plant.arguments import (
 from hybrid_qp.sim.plant.closure import Closure, ClosureSolution
 from hybrid_qp.sim.plant.contact import E3, Contacts, Stance
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
-from hybrid_qp.sim.plant.options import LIMIT_TOL, PlantOptions
+from hybrid_qp.sim.plant.options import PlantOptions
 from hybrid_qp.sim.plant.state import ContactNormals, Measurement, PlantState, PlantStep, copy_pose
 from hybrid_qp.sim.plant.support import select_support
 from hybrid_qp.sim.terrain import Terrain
+from hybrid_qp.tolerances import LIMIT_TOL
 
 __all__ = ["Plant"]
 
