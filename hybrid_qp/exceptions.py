@@ -18,6 +18,7 @@ __all__ = [
     "ScenarioError",
     "TerrainError",
     "PartitionError",
+    "StabilityError",
     "SolverNotFound",
     "SolverError",
 ]
@@ -89,3 +90,17 @@ class SolverError(HybridQPError, RuntimeError):
     def __init__(self, solver: str, message: str) -> None:
         self.solver = solver
         super().__init__(f"solver {solver}: {message}")
+
+
+class StabilityError(HybridQPError, ValueError):
+    """Bad or degenerate input to a stability measure (:mod:`hybrid_qp.stability`).
+
+    Attributes:
+        argument: Name of the offending argument, e.g. ``"contacts_B"``, ``"R_world_B"``.
+        value: The offending value, as given (or the degenerate part of it).
+    """
+
+    def __init__(self, message: str, argument: str, value: Any) -> None:
+        self.argument = argument
+        self.value = value
+        super().__init__(message)

@@ -53,7 +53,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from hybrid_qp.exceptions import HybridQPError
+from hybrid_qp.exceptions import StabilityError
 from hybrid_qp.geometry import cross3
 from hybrid_qp.robot.model import KinematicsModel
 
@@ -77,18 +77,14 @@ _E_Z = np.array([0.0, 0.0, 1.0])
 _DEGENERATE = 1e-12
 
 
-class StabilityError(HybridQPError, ValueError):
-    """Bad or degenerate input to a stability measure (names the argument and the value)."""
-
-
 # ---------------------------------------------------------------------------- helpers
 def _vector(x: object, name: str, length: int = 3) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise StabilityError(f"{name}: expected {length} numbers, got {x!r}") from exc
+        raise StabilityError(f"{name}: expected {length} numbers, got {x!r}", name, x) from exc
     if a.shape != (length,) or not np.all(np.isfinite(a)):
-        raise StabilityError(f"{name}: expected {length} finite numbers, got {x!r}")
+        raise StabilityError(f"{name}: expected {length} finite numbers, got {x!r}", name, x)
     return a
 
 
@@ -96,13 +92,14 @@ def _contacts(x: object) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise StabilityError(f"contacts_B: expected an (m, 3) array, got {x!r}") from exc
+        raise StabilityError(f"contacts_B: expected an (m, 3) array, got {x!r}", "contacts_B",
+                             x) from exc
     if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
         raise StabilityError(f"contacts_B: expected a finite (m, 3) array, got shape "
-                             f"{a.shape}")
+                             f"{a.shape}", "contacts_B", x)
     if a.shape[0] < 3:
         raise StabilityError(f"contacts_B: a support polygon needs m >= 3 contacts, got "
-                             f"m = {a.shape[0]}")
+                             f"m = {a.shape[0]}", "contacts_B", x)
     return a
 
 
@@ -110,7 +107,7 @@ def _unit(x: object, name: str) -> tuple[np.ndarray, float]:
     a = _vector(x, name)
     n = float(np.linalg.norm(a))
     if n < _DEGENERATE:
-        raise StabilityError(f"{name}: zero vector {a.tolist()}")
+        raise StabilityError(f"{name}: zero vector {a.tolist()}", name, x)
     return a / n, n
 
 
@@ -166,13 +163,15 @@ def _rotation(R_world_B: object) -> np.ndarray:
     try:
         R = np.asarray(R, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise StabilityError(f"R_world_B: expected a 3x3 rotation, got {R_world_B!r}") from exc
+        raise StabilityError(f"R_world_B: expected a 3x3 rotation, got {R_world_B!r}",
+                             "R_world_B", R_world_B) from exc
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise StabilityError(f"R_world_B: expected a finite 3x3 rotation, got shape {R.shape}")
+        raise StabilityError(f"R_world_B: expected a finite 3x3 rotation, got shape {R.shape}",
+                             "R_world_B", R_world_B)
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if err > 1e-6 or np.linalg.det(R) < 0.0:
         raise StabilityError(f"R_world_B: not a rotation (|R^T R - I| = {err:.3g}, "
-                             f"det = {np.linalg.det(R):.3g})")
+                             f"det = {np.linalg.det(R):.3g})", "R_world_B", R_world_B)
     return R
 
 
@@ -234,7 +233,8 @@ def _edge_terms(P: np.ndarray, c: np.ndarray, u: np.ndarray, order: np.ndarray) 
     rho = np.linalg.norm(r, axis=1)
     if np.any(rho < _DEGENERATE):
         k = int(order[int(np.argmin(rho))])
-        raise StabilityError(f"contacts_B[{k}] coincides with com_B {c.tolist()}")
+        raise StabilityError(f"contacts_B[{k}] coincides with com_B {c.tolist()}",
+                             f"contacts_B[{k}]", P[k])
     v = r / rho[:, None]
     v_next = np.roll(v, -1, axis=0)
     cr = cross3(v, v_next)
@@ -244,7 +244,7 @@ def _edge_terms(P: np.ndarray, c: np.ndarray, u: np.ndarray, order: np.ndarray) 
         raise StabilityError(
             f"edge ({int(order[i])}, {int(order[(i + 1) % len(order)])}) is degenerate: the "
             "CoM lies on the line through its contacts (|v_i x v_i+1| = "
-            f"{kappa[i]:.3g})")
+            f"{kappa[i]:.3g})", "com_B", c)
     w = cr / kappa[:, None]
     lam = w @ u
     return {"rho": rho, "v": v, "v_next": v_next, "kappa": kappa, "w": w, "lam": lam}
@@ -352,10 +352,12 @@ def _legs(model: KinematicsModel, contact_legs: Sequence[int]) -> list[int]:
     legs = [int(k) for k in contact_legs]
     n = len(model.legs)
     if len(legs) < 3:
-        raise StabilityError(f"contact_legs: need >= 3 legs in contact, got {list(legs)}")
+        raise StabilityError(f"contact_legs: need >= 3 legs in contact, got {list(legs)}",
+                             "contact_legs", contact_legs)
     if len(set(legs)) != len(legs) or any(k < 0 or k >= n for k in legs):
         raise StabilityError(f"contact_legs: expected distinct indices into model.legs "
-                             f"(0..{n - 1}), got {list(contact_legs)}")
+                             f"(0..{n - 1}), got {list(contact_legs)}", "contact_legs",
+                             contact_legs)
     return legs
 
 
@@ -517,15 +519,16 @@ def force_angle(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike, mass: 
     c = _vector(com_B, "com_B")
     u, _ = _unit(up_B, "up_B")
     if not np.isfinite(mass) or mass <= 0.0:
-        raise StabilityError(f"mass: expected a positive mass [kg], got {mass!r}")
+        raise StabilityError(f"mass: expected a positive mass [kg], got {mass!r}", "mass", mass)
     if not np.isfinite(g) or g < 0.0:
-        raise StabilityError(f"g: expected gravity >= 0 [m/s^2], got {g!r}")
+        raise StabilityError(f"g: expected gravity >= 0 [m/s^2], got {g!r}", "g", g)
     f_r = -float(mass) * float(g) * u
     if extra_force is not None:
         f_r = f_r + _vector(extra_force, "extra_force")
     f_norm = float(np.linalg.norm(f_r))
     if f_norm < _DEGENERATE:
-        raise StabilityError(f"net force on the CoM is zero: {f_r.tolist()}")
+        culprit = ("g", g) if extra_force is None else ("extra_force", extra_force)
+        raise StabilityError(f"net force on the CoM is zero: {f_r.tolist()}", *culprit)
     order = support_order(P, u)
     Q = P[order]
     Q_next = np.roll(Q, -1, axis=0)
@@ -536,14 +539,16 @@ def force_angle(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike, mass: 
         L = float(np.linalg.norm(axis))
         if L < _DEGENERATE:
             raise StabilityError(f"contacts_B[{int(order[i])}] and "
-                                 f"contacts_B[{int(order[(i + 1) % m])}] coincide")
+                                 f"contacts_B[{int(order[(i + 1) % m])}] coincide",
+                                 "contacts_B", Q[i])
         a = axis / L
         proj = np.eye(3) - np.outer(a, a)
         l_i = proj @ (Q_next[i] - c)
         l_n = float(np.linalg.norm(l_i))
         if l_n < _DEGENERATE:
             raise StabilityError(f"com_B {c.tolist()} lies on the tipover axis "
-                                 f"({int(order[i])}, {int(order[(i + 1) % m])})")
+                                 f"({int(order[i])}, {int(order[(i + 1) % m])})", "com_B",
+                                 com_B)
         f_i = proj @ f_r
         l_hat = l_i / l_n
         thetas[i] = np.arctan2(cross3(l_hat, f_i) @ a, f_i @ l_hat)

@@ -174,3 +174,42 @@ def test_parse_description_from_a_dict():
                            "limbs": [{"name": "l", "kind": "leg", "mount": {"xyz": [0, 0]},
                                       "joints": [], "end": {"kind": "foot"}}]})
     assert info.value.field == "limbs[0].mount.xyz" and info.value.source == "<dict>"
+
+
+def _mini(**top: object) -> dict:
+    """A three-legged robot with an arm, plus ``top``-level fields."""
+    def limb(name: str, kind: str = "leg") -> dict:
+        return {"name": name, "kind": kind, "mount": {"xyz": [0, 0, 0]},
+                "joints": [{"name": "j", "role": "active", "dh": [0, 0, 0.1, 0],
+                            "lower": -1.0, "upper": 1.0, "velocity": 1.0}],
+                "end": {"kind": "hand" if kind == "arm" else "foot"}}
+    return {"name": "mini", "body": {"mass": 1.0, "size": [0.2, 0.1, 0.1]},
+            "limbs": [limb("a"), limb("b"), limb("c"), limb("arm", "arm")], **top}
+
+
+def test_gait_order_and_figure_legs():
+    silo = load_description("silo4")
+    assert silo.gait_order == ("leg1", "leg4", "leg2", "leg3")  # the paper's crawl order
+    assert (silo.figures.cycle_leg, silo.figures.joints_leg) == ("leg2", "leg4")
+    rover = load_description("rover")  # neither given: the legs in file order, the last leg
+    assert rover.gait_order == ("lf", "lm", "lr", "rf", "rm", "rr")
+    assert (rover.figures.cycle_leg, rover.figures.joints_leg) == ("rr", "rr")
+    d = parse_description(_mini(gait_order=["c", "a", "b"],
+                                figures={"cycle_leg": "a", "joints_leg": "b"}))
+    assert d.gait_order == ("c", "a", "b")
+    assert (d.figures.cycle_leg, d.figures.joints_leg) == ("a", "b")
+
+
+@pytest.mark.parametrize(("top", "field", "words"), [
+    ({"gait_order": []}, "gait_order", "the gait order is empty"),
+    ({"gait_order": ["a", "b", "a"]}, "gait_order", "a leg appears twice"),
+    ({"gait_order": ["a", "arm"]}, "gait_order[1]", "'arm' is not a leg; legs: a, b, c"),
+    ({"gait_order": "a b c"}, "gait_order", "expected a list of strings"),
+    ({"figures": {"cycle_leg": "d"}}, "figures.cycle_leg", "'d' is not a leg"),
+    ({"figures": {"joints_leg": "arm"}}, "figures.joints_leg", "'arm' is not a leg"),
+    ({"figures": {"leg": "a"}}, "figures.leg", "unknown field"),
+])
+def test_bad_gait_order_and_figure_legs(top, field, words):
+    with pytest.raises(DescriptionError, match=words) as info:
+        parse_description(_mini(**top), "mini.toml")
+    assert (info.value.source, info.value.field) == ("mini.toml", field)

@@ -3,22 +3,23 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from hybrid_qp.sim.gait import (
     CrawlGait,
-    GaitConfig,
     ModeSwitcher,
-    SwitchConfig,
     semicircle,
     smooth_step,
     support_plane_attitude,
 )
 from hybrid_qp.sim.path import CirclePath
+from hybrid_qp.sim.scenario import parse_scenario
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
 
+DEFAULTS = parse_scenario({"duration": 1.0})  # the scenario file's documented defaults
 NOMINAL = {"leg1": np.array([0.25, 0.445, -0.3245]), "leg2": np.array([0.25, -0.445, -0.3245]),
            "leg3": np.array([-0.25, 0.445, -0.3245]), "leg4": np.array([-0.25, -0.445, -0.3245])}
 
@@ -55,7 +56,7 @@ def test_swing_curve_is_a_vertical_semicircle_on_the_chord():
 
 
 def _gait(terrain=None, **kw):
-    return CrawlGait(CirclePath(), terrain or FlatTerrain(), NOMINAL, GaitConfig(**kw))
+    return CrawlGait(CirclePath(), terrain or FlatTerrain(), NOMINAL, replace(DEFAULTS.gait, **kw))
 
 
 def _feet(gait, t):
@@ -166,7 +167,7 @@ def test_support_plane_attitude_of_a_tilted_plane():
 
 def test_mode_switch_hysteresis_and_cycle_end():
     a, eps = 0.01, 0.003
-    sw = ModeSwitcher(SwitchConfig(a=a, eps=eps))
+    sw = ModeSwitcher(replace(DEFAULTS.switching, a=a, eps=eps))
     r = lambda m: (math.sqrt(m), 0.0)  # noqa: E731  roll whose square is m
     assert sw.update(0.0, *r(a + 0.5 * eps), cycle_end=False) == "rolling"   # inside band
     assert sw.update(0.1, *r(a + 1.5 * eps), cycle_end=False) == "walking"   # above a + eps
@@ -174,13 +175,13 @@ def test_mode_switch_hysteresis_and_cycle_end():
     assert sw.update(0.3, *r(a - 0.5 * eps), cycle_end=True) == "walking"    # inside band
     assert sw.update(0.4, *r(a - 1.5 * eps), cycle_end=True) == "rolling"
     # oscillating inside the band never switches
-    sw2 = ModeSwitcher(SwitchConfig(a=a, eps=eps))
+    sw2 = ModeSwitcher(replace(DEFAULTS.switching, a=a, eps=eps))
     for k in range(200):
         m = a + 0.9 * eps * math.sin(0.3 * k)
         sw2.update(0.01 * k, *r(m), cycle_end=(k % 10 == 0))
     assert sw2.switches == []
     # lookahead criterion
-    sw3 = ModeSwitcher(SwitchConfig(criterion="lookahead"))
+    sw3 = ModeSwitcher(replace(DEFAULTS.switching, criterion="lookahead"))
     assert sw3.update(0.0, 0.0, 0.0, False, rough_ahead=True) == "walking"
     assert sw3.update(0.1, 0.0, 0.0, True, rough_ahead=False) == "rolling"
 

@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hybrid_qp.exceptions import DescriptionError
 from hybrid_qp.kinematics import leg_equation
 
 H = 1e-5  # central-difference step [m, rad]; truncation ~H^2, rounding ~1e-16/H
@@ -54,7 +55,7 @@ def test_end_jacobian_and_eq5_match_finite_differences(robot, request, random_q)
         T = _random_pose(rng)
         Jfd = _fd_end_jacobians(model, qj, T)
         for i, li in enumerate(model.limbs):
-            J = model.end_jacobian(i, qj, T)
+            J = model.end_jacobian(i, qj)  # LOCAL: the base pose T does not enter
             np.testing.assert_allclose(J, Jfd[i], rtol=0, atol=1e-6)
             # joints of other limbs and the wheel spin do not move E_i
             others = [k for k in range(model.n_joints) if k not in li.chain]
@@ -151,3 +152,27 @@ def test_full_and_split_vectors_round_trip(rover_model, random_q):
     q = m.full_q(qj, T)
     np.testing.assert_allclose(pin.XYZQUATToSE3(q[:7]).homogeneous, T.homogeneous, atol=1e-15)
     assert m.model.nq == 7 + m.n_joints
+
+
+@pytest.mark.parametrize("robot", ["silo4", "rover"])
+def test_limb_index_by_name_and_unknown_limb(robot, request):
+    m = request.getfixturevalue(f"{robot}_model")
+    for k, li in enumerate(m.limbs):
+        assert m.limb_index(li.limb.name) is m.limbs[k]
+    with pytest.raises(DescriptionError, match="no limb named 'nope'") as info:
+        m.limb_index("nope")
+    err = info.value
+    assert (err.field, err.value, err.source) == ("limbs", "nope", m.description.source)
+    assert all(li.limb.name in str(err) for li in m.limbs)  # the message lists the limbs
+
+
+def test_wheel_and_foot_carriers(rover_model, silo4_model):
+    """The leg-end rides on the wheel's carrier (the frame before the wheel joint)."""
+    for m in (rover_model, silo4_model):
+        for li in m.limbs:
+            carrier = m.model.frames[li.carrier_frame]
+            end = m.model.frames[li.end_frame]
+            assert end.parentJoint == carrier.parentJoint
+            if li.wheel is not None:  # the carrier joint is the one before the wheel
+                wheel_jid = m.model.getJointId(f"{li.limb.name}/{m.joints[li.wheel].name}")
+                assert m.model.parents[wheel_jid] == carrier.parentJoint

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,9 +10,10 @@ import pytest
 from PIL import Image
 from run_fixtures import make_synthetic_run
 
+import hybrid_qp
 from hybrid_qp.cli import main
 from hybrid_qp.exceptions import ConfigError
-from hybrid_qp.report.plots import FIGURES, decimate, make_figures, run_labels
+from hybrid_qp.report.plots import FIGURES, RunModels, decimate, make_figures, run_labels
 from hybrid_qp.report.rundir import load_run
 
 ALL = list(FIGURES)
@@ -138,3 +140,25 @@ def test_fig3_colours(comparison: list[Path], single: tuple[list[Path], list[str
     assert not _has_colour(fig3, TAB["purple"])
     cmp3 = comparison[0]
     assert _has_colour(cmp3, TAB["red"]) and _has_colour(cmp3, TAB["purple"])
+
+
+def test_figure_legs_come_from_the_robot_file(tmp_path: Path) -> None:
+    """Figs. 4 and 6 draw the robot file's ``figures`` legs (SILO4: leg2 and leg4)."""
+    rd = make_synthetic_run(tmp_path, 16.0, 0.01, (6.0, 14.0))
+
+    def titles(run_dir: Path) -> tuple[str, str]:
+        runs = [load_run(run_dir)]
+        models = RunModels(runs)
+        return tuple(FIGURES[name](runs, ["tab:red"], ["r"], models).axes[0].get_title()
+                     for name in ("fig4_leg2_cycle.png", "fig6_leg4_joints.png"))
+
+    fig4, fig6 = titles(rd)
+    assert fig4.startswith("leg2 active joints") and fig6.startswith("leg4 active joints")
+    silo4 = (Path(hybrid_qp.__file__).parent / "robot" / "robots" / "silo4.toml").read_text()
+    robot = tmp_path / "robot.toml"
+    robot.write_text(silo4.replace('cycle_leg = "leg2"', 'cycle_leg = "leg3"')
+                     .replace('joints_leg = "leg4"', 'joints_leg = "leg1"'))
+    info = json.loads((rd / "run.json").read_text())
+    (rd / "run.json").write_text(json.dumps({**info, "robot": str(robot)}))
+    fig4, fig6 = titles(rd)
+    assert fig4.startswith("leg3 active joints") and fig6.startswith("leg1 active joints")

@@ -350,28 +350,49 @@ def test_silo4_lifted_leg_at_q0_sits_on_the_diagonal(silo4: KinematicsModel) -> 
 
 
 # ---------------------------------------------------------------------------- errors
-def test_errors_are_project_errors(silo4: KinematicsModel) -> None:
-    P = rect(0.3, 0.3, 0.4)
-    with pytest.raises(StabilityError, match="m >= 3"):
-        tip_over(P[:2], np.zeros(3), UP)
-    with pytest.raises(StabilityError, match="coincides"):
-        tip_over(P, P[1], UP)
-    with pytest.raises(StabilityError, match="up_B"):
-        tip_over(P, np.zeros(3), np.zeros(3))
-    with pytest.raises(StabilityError, match="com_B"):
-        tip_over(P, [0.0, np.nan, 0.0], UP)
-    with pytest.raises(StabilityError, match="degenerate"):
-        tip_over(P, np.array([0.3, 0.0, -0.4]), UP)  # CoM on the line of an edge
-    with pytest.raises(StabilityError, match="contact_legs"):
+_P = rect(0.3, 0.3, 0.4)
+_ON_EDGE = np.array([0.3, 0.0, -0.4])  # the CoM on the line of an edge
+
+
+@pytest.mark.parametrize(("call", "argument", "message"), [
+    (lambda m: tip_over(_P[:2], np.zeros(3), UP), "contacts_B", "m >= 3"),
+    (lambda m: tip_over(_P, _P[1], UP), "contacts_B[1]", "coincides"),
+    (lambda m: tip_over(_P, np.zeros(3), np.zeros(3)), "up_B", "up_B: zero vector"),
+    (lambda m: tip_over(_P, [0.0, np.nan, 0.0], UP), "com_B", "com_B"),
+    (lambda m: tip_over(_P, _ON_EDGE, UP), "com_B", "degenerate"),
+    (lambda m: stability_rates(m, m.q0, np.eye(3), [0, 1]), "contact_legs", "contact_legs"),
+    (lambda m: stability_rates(m, m.q0, np.eye(3), [0, 1, 4]), "contact_legs",
+     "contact_legs"),
+    (lambda m: stability_rates(m, m.q0[:5], np.eye(3), [0, 1, 2]), "qj", "qj"),
+    (lambda m: up_in_body(2.0 * np.eye(3)), "R_world_B", "R_world_B: not a rotation"),
+    (lambda m: force_angle(_P, np.zeros(3), UP, mass=0.0), "mass", "mass"),
+    (lambda m: force_angle(_P, np.zeros(3), UP, mass=1.0, g=0.0), "g", "net force"),
+    (lambda m: force_angle(_P, np.zeros(3), UP, mass=1.0, extra_force=[0.0, 0.0, 9.81]),
+     "extra_force", "net force"),
+    (lambda m: force_angle(_P, _ON_EDGE, UP, mass=1.0), "com_B", "tipover axis"),
+])
+def test_errors_name_the_argument(silo4: KinematicsModel, call, argument, message) -> None:
+    with pytest.raises(StabilityError, match=message) as info:
+        call(silo4)
+    assert info.value.argument == argument
+
+
+def test_errors_carry_the_value(silo4: KinematicsModel) -> None:
+    with pytest.raises(StabilityError) as info:
+        force_angle(_P, np.zeros(3), UP, mass=-2.0)
+    assert info.value.value == -2.0
+    with pytest.raises(StabilityError) as info:
         stability_rates(silo4, silo4.q0, np.eye(3), [0, 1])
-    with pytest.raises(StabilityError, match="contact_legs"):
-        stability_rates(silo4, silo4.q0, np.eye(3), [0, 1, 4])
-    with pytest.raises(StabilityError, match="qj"):
-        stability_rates(silo4, silo4.q0[:5], np.eye(3), [0, 1, 2])
-    with pytest.raises(StabilityError, match="mass"):
-        force_angle(P, np.zeros(3), UP, mass=0.0)
-    with pytest.raises(StabilityError, match="tipover axis"):
-        force_angle(P, np.array([0.3, 0.0, -0.4]), UP, mass=1.0)
+    assert info.value.value == [0, 1]
+    with pytest.raises(StabilityError) as info:
+        tip_over(_P, _P[2], UP)
+    np.testing.assert_array_equal(info.value.value, _P[2])
+
+
+def test_errors_are_project_errors() -> None:
+    from hybrid_qp import exceptions
+
+    assert StabilityError is exceptions.StabilityError  # importable from both modules
     assert issubclass(StabilityError, HybridQPError)
     assert issubclass(StabilityError, ValueError)
 

@@ -5,11 +5,13 @@ Figures (PNG, 100 dpi; angles in degrees, lengths in metres, times in seconds):
 * ``fig3_paths.png``: desired inner (blue) and outer (green) wheel/foot circles and the
   actual leg-end paths where the leg is in contact (red, or one colour per run), with the
   radial path error over time beside it.
-* ``fig4_leg2_cycle.png``: leg 2's active joints over its run's first complete walking cycle
-  (definition in :mod:`hybrid_qp.metrics`), swing phases marked.
+* ``fig4_leg2_cycle.png``: the active joints of the robot file's ``figures.cycle_leg``
+  (SILO4: leg 2, as in the paper) over its run's first complete walking cycle (definition
+  in :mod:`hybrid_qp.metrics`), swing phases marked.
 * ``fig5_cycle_traces.png``: top and side views of the body, the links' joint positions
   (recomputed from ``qj`` with the model) and the leg-ends over that cycle.
-* ``fig6_leg4_joints.png``: leg 4's active joints over the whole run, walking shaded.
+* ``fig6_leg4_joints.png``: the active joints of ``figures.joints_leg`` (SILO4: leg 4) over
+  the whole run, walking shaded. (The file names keep the paper's figure names.)
 * ``fig7_roll_pitch.png``: body roll and pitch over the whole run, walking shaded.
 * ``margin.png``: tip-over margin ``min_i lambda_i`` and the force-angle measure.
 * ``step_time.png``: control-step and solve wall times (log scale) against the period.
@@ -48,8 +50,8 @@ from hybrid_qp.report.rundir import (
 )
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["make_figures", "cli_plots", "FIGURES", "run_colors", "run_labels", "decimate",
-           "save_png"]
+__all__ = ["make_figures", "cli_plots", "FIGURES", "RunModels", "run_colors", "run_labels",
+           "decimate", "save_png"]
 
 log = logging.getLogger(__name__)
 
@@ -132,13 +134,6 @@ def _shade_walking(ax: Axes, run: RunData, color: str = "0.5", alpha: float = 0.
         label = None
 
 
-def _leg(run: RunData, name: str, index: int) -> str | None:
-    """Leg ``name`` if the run has it, else the ``index``-th leg, else None."""
-    if name in run.legs:
-        return name
-    return run.legs[index] if index < len(run.legs) else None
-
-
 def _active_columns(run: RunData, model: KinematicsModel, leg: str) -> list[tuple[int, str]]:
     """``(column in run.q, joint name)`` of the leg's active joints that were logged."""
     li = model.limb_index(leg)
@@ -150,7 +145,7 @@ def _active_columns(run: RunData, model: KinematicsModel, leg: str) -> list[tupl
     return out
 
 
-class _Models:
+class RunModels:
     """Kinematics models of the runs, loaded once each; failures become skip reasons."""
 
     def __init__(self, runs: Sequence[RunData]) -> None:
@@ -158,6 +153,7 @@ class _Models:
         self._cache: dict[int, KinematicsModel | str] = {}
 
     def get(self, k: int) -> KinematicsModel | str:
+        """The model of run ``k``, or why it cannot be loaded."""
         if k not in self._cache:
             try:
                 self._cache[k] = load_run_model(self._runs[k])
@@ -168,7 +164,7 @@ class _Models:
 
 # --------------------------------------------------------------------------- figures
 def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
-                models: _Models) -> Figure | str:
+                models: RunModels) -> Figure | str:
     fig = _figure(12.0, 5.4)
     ax, ax_err = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
     ref = runs[0]
@@ -228,23 +224,21 @@ def _first_cycle(run: RunData) -> Cycle | None:
 
 
 def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[str],
-                     models: _Models) -> Figure | str:
-    usable: list[tuple[RunData, str, str, Cycle, list[tuple[int, str]]]] = []
+                     models: RunModels) -> Figure | str:
+    usable: list[tuple[RunData, str, str, Cycle, list[tuple[int, str]], str]] = []
     reasons = []
     for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
         cyc = _first_cycle(run)
-        leg = _leg(run, "leg2", 1)
         model = models.get(k)
         if cyc is None:
             reasons.append(f"{lab}: no complete walking cycle")
-        elif leg is None:
-            reasons.append(f"{lab}: no second leg")
         elif isinstance(model, str):
             reasons.append(f"{lab}: {model}")
         else:
+            leg = model.description.figures.cycle_leg
             cols = _active_columns(run, model, leg)
             if cols:
-                usable.append((run, col, lab, cyc, cols))
+                usable.append((run, col, lab, cyc, cols, leg))
             else:
                 reasons.append(f"{lab}: no active joint of {leg} logged")
     if not usable:
@@ -252,8 +246,7 @@ def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[st
     n_j = max(len(u[4]) for u in usable)
     fig = _figure(8.0, 2.2 * n_j + 0.6)
     axes = np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
-    run0, _, _, cyc0, _ = usable[0]
-    leg0 = _leg(run0, "leg2", 1)
+    run0, _, _, cyc0, _, leg0 = usable[0]
     for v, s, e in _swings(run0, cyc0):
         t0, t1 = run0.interval_start(s) - cyc0.start, run0.t[e - 1] - cyc0.start
         for ax in axes:
@@ -264,7 +257,7 @@ def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[st
         axes[0].text(0.5 * (t0 + t1), 1.0, f"{run0.legs[v]} swing",
                      transform=axes[0].get_xaxis_transform(), ha="center", va="bottom",
                      fontsize=7)
-    for run, col, lab, cyc, cols in usable:
+    for run, col, lab, cyc, cols, _leg in usable:
         sl = slice(max(cyc.i0 - 1, 0), cyc.i1)  # the states from cycle start to end
         for r, (c, jname) in enumerate(cols):
             axes[r].plot(run.t[sl] - cyc.start, np.degrees(run.q[sl, c]), color=col, lw=1.3,
@@ -295,7 +288,7 @@ def _swings(run: RunData, cyc: Cycle) -> list[tuple[int, int, int]]:
 
 
 def _fig5_cycle_traces(runs: Sequence[RunData], colors: list[str], labels: list[str],
-                       models: _Models) -> Figure | str:
+                       models: RunModels) -> Figure | str:
     usable = []
     reasons = []
     for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
@@ -375,48 +368,43 @@ def _fig5_cycle_traces(runs: Sequence[RunData], colors: list[str], labels: list[
     return fig
 
 
-def _fig_joints_whole_run(leg_pref: str, leg_idx: int) -> Callable[..., Figure | str]:
-    def build(runs: Sequence[RunData], colors: list[str], labels: list[str],
-              models: _Models) -> Figure | str:
-        usable = []
-        reasons = []
-        for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
-            leg = _leg(run, leg_pref, leg_idx)
-            model = models.get(k)
-            if leg is None:
-                reasons.append(f"{lab}: no leg {leg_pref}")
-            elif isinstance(model, str):
-                reasons.append(f"{lab}: {model}")
-            elif run.n_steps == 0:
-                reasons.append(f"{lab}: no rows")
+def _fig6_leg_joints(runs: Sequence[RunData], colors: list[str], labels: list[str],
+                     models: RunModels) -> Figure | str:
+    usable = []
+    reasons = []
+    for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
+        model = models.get(k)
+        if isinstance(model, str):
+            reasons.append(f"{lab}: {model}")
+        elif run.n_steps == 0:
+            reasons.append(f"{lab}: no rows")
+        else:
+            leg = model.description.figures.joints_leg
+            cols = _active_columns(run, model, leg)
+            if cols:
+                usable.append((run, col, lab, cols, leg))
             else:
-                cols = _active_columns(run, model, leg)
-                if cols:
-                    usable.append((run, col, lab, cols, leg))
-                else:
-                    reasons.append(f"{lab}: no active joint of {leg} logged")
-        if not usable:
-            return "; ".join(reasons)
-        n_j = max(len(u[3]) for u in usable)
-        fig = _figure(10.0, 2.0 * n_j + 0.6)
-        axes = np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
-        for run, col, lab, cols, _leg_name in usable:
-            for r, (c, jname) in enumerate(cols):
-                one = len(usable) == 1
-                _shade_walking(axes[r], run, color="0.5" if one else col,
-                               alpha=0.15 if one else 0.08,
-                               label="walking" if one else f"{lab} walking")
-                tt, yy = decimate(run.t, np.degrees(run.q[:, c]))
-                axes[r].plot(tt, yy, color=col, lw=0.9, label=lab)
-                axes[r].set_ylabel(f"{jname} [deg]")
-        axes[0].set_title(f"{usable[0][4]} active joints over the whole run")
-        axes[0].legend(fontsize=7, loc="best")
-        axes[-1].set_xlabel("t [s]")
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        return fig
-
-    return build
+                reasons.append(f"{lab}: no active joint of {leg} logged")
+    if not usable:
+        return "; ".join(reasons)
+    n_j = max(len(u[3]) for u in usable)
+    fig = _figure(10.0, 2.0 * n_j + 0.6)
+    axes = np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
+    for run, col, lab, cols, _leg in usable:
+        for r, (c, jname) in enumerate(cols):
+            one = len(usable) == 1
+            _shade_walking(axes[r], run, color="0.5" if one else col,
+                           alpha=0.15 if one else 0.08,
+                           label="walking" if one else f"{lab} walking")
+            tt, yy = decimate(run.t, np.degrees(run.q[:, c]))
+            axes[r].plot(tt, yy, color=col, lw=0.9, label=lab)
+            axes[r].set_ylabel(f"{jname} [deg]")
+    axes[0].set_title(f"{usable[0][4]} active joints over the whole run")
+    axes[0].legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig
 
 
 def _fig_series(specs: list[tuple[str, Callable[[RunData], np.ndarray], str]], title: str,
@@ -426,7 +414,7 @@ def _fig_series(specs: list[tuple[str, Callable[[RunData], np.ndarray], str]], t
     """A figure with one axes per ``(ylabel, series(run), legend suffix)``."""
 
     def build(runs: Sequence[RunData], colors: list[str], labels: list[str],
-              models: _Models) -> Figure | str:
+              models: RunModels) -> Figure | str:
         if all(r.n_steps == 0 for r in runs):
             return "no rows in any run"
         fig = _figure(10.0, 2.4 * len(specs) + 0.6)
@@ -477,7 +465,7 @@ FIGURES: dict[str, Callable[..., Figure | str]] = {
     "fig3_paths.png": _fig3_paths,
     "fig4_leg2_cycle.png": _fig4_leg2_cycle,
     "fig5_cycle_traces.png": _fig5_cycle_traces,
-    "fig6_leg4_joints.png": _fig_joints_whole_run("leg4", 3),
+    "fig6_leg4_joints.png": _fig6_leg_joints,
     "fig7_roll_pitch.png": _fig_series(
         [("roll [deg]", lambda r: np.degrees(r.rpy[:, 0]), ""),
          ("pitch [deg]", lambda r: np.degrees(r.rpy[:, 1]), "")],
@@ -521,7 +509,7 @@ def make_figures(run_dirs: Sequence[str | Path], out_dir: str | Path,
         raise ConfigError(f"cannot create output directory ({exc})", source=out) from None
     colors = ["tab:red"] if len(runs) == 1 else run_colors(len(runs))
     labels = run_labels(runs)
-    models = _Models(runs)
+    models = RunModels(runs)
     written: list[Path] = []
     for fname, build in FIGURES.items():
         fig = build(runs, colors, labels, models)

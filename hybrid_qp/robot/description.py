@@ -22,12 +22,21 @@ Conventions (owned here, used everywhere):
 
 A limb may name a ``template``: a table under ``[templates.NAME]`` holding ``joints`` and
 ``end``, so that identical legs are written once.
+
+Robot-level choices that generic code would otherwise hard-code (all optional):
+
+* ``gait_order``: the legs in crawl swing order, the default of a scenario's ``gait.order``
+  (default: the legs in file order). Distinct leg names.
+* ``[figures]``: the legs the report draws (:mod:`hybrid_qp.report.plots`): ``cycle_leg``
+  (Fig. 4, active joints over the first walking cycle) and ``joints_leg`` (Fig. 6, active
+  joints over the whole run); each defaults to the last leg.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -41,9 +50,11 @@ __all__ = [
     "LegEnd",
     "Limb",
     "Body",
+    "FigureLegs",
     "RobotDescription",
     "load_description",
     "parse_description",
+    "read_gait_order",
     "robot_path",
     "shipped_robots",
     "JOINT_ROLES",
@@ -155,12 +166,32 @@ class Body:
 
 
 @dataclass(frozen=True)
+class FigureLegs:
+    """The legs the report's figures draw.
+
+    Attributes:
+        cycle_leg: Fig. 4: its active joints over the first walking cycle.
+        joints_leg: Fig. 6: its active joints over the whole run.
+    """
+
+    cycle_leg: str
+    joints_leg: str
+
+
+@dataclass(frozen=True)
 class RobotDescription:
-    """A whole robot: body and limbs. Legs come first in :attr:`legs` order of the file."""
+    """A whole robot: body and limbs. Legs come first in :attr:`legs` order of the file.
+
+    Attributes:
+        gait_order: Leg names in crawl swing order (a scenario's default ``gait.order``).
+        figures: The legs the report's figures draw.
+    """
 
     name: str
     body: Body
     limbs: tuple[Limb, ...]
+    gait_order: tuple[str, ...]
+    figures: FigureLegs
     source: str = "<dict>"
     notes: dict[str, Any] = field(default_factory=dict, compare=False)
 
@@ -177,7 +208,8 @@ class RobotDescription:
             if lb.name == name:
                 return lb
         raise DescriptionError(f"no limb named {name!r}; limbs: "
-                               + ", ".join(lb.name for lb in self.limbs), self.source, "limbs")
+                               + ", ".join(lb.name for lb in self.limbs), self.source, "limbs",
+                               name)
 
     @property
     def total_mass(self) -> float:
@@ -303,8 +335,7 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
     name = f.str("name")
     unit = f.str("angle_unit", "rad", choices=("rad", "deg"))
     scale = math.pi / 180.0 if unit == "deg" else 1.0
-    conv = f.str("dh_convention", "standard", choices=("standard",))
-    del conv
+    f.str("dh_convention", "standard", choices=("standard",))  # validated; only one exists
     b = f.table("body")
     body = Body(mass=b.float("mass", min=0.0, strict_min=True),
                 com=tuple(b.vector("com", [0.0, 0.0, 0.0], length=3)),  # type: ignore[arg-type]
@@ -313,12 +344,47 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
     templates = f.table("templates", {}).data
     lnames: set[str] = set()
     limbs = tuple(_parse_limb(lf, scale, templates, lnames) for lf in f.tables("limbs"))
-    if not any(lb.kind == "leg" for lb in limbs):
+    legs = [lb.name for lb in limbs if lb.kind == "leg"]
+    if not legs:
         raise f.fail("limbs", "a robot needs at least one leg", None)
+    gait_order = read_gait_order(f, "gait_order", legs, legs)
+    fig = f.table("figures", {})
+    figures = FigureLegs(cycle_leg=_check_leg(fig, "cycle_leg", fig.str("cycle_leg", legs[-1]),
+                                              legs),
+                         joints_leg=_check_leg(fig, "joints_leg",
+                                               fig.str("joints_leg", legs[-1]), legs))
+    fig.check_unknown(["cycle_leg", "joints_leg"])
     notes = f.table("notes", {}).data
     f.check_unknown(["name", "angle_unit", "dh_convention", "body", "templates", "limbs",
-                     "notes"])
-    return RobotDescription(name, body, limbs, str(source), dict(notes))
+                     "gait_order", "figures", "notes"])
+    return RobotDescription(name, body, limbs, gait_order, figures, str(source), dict(notes))
+
+
+def read_gait_order(f: Fields, key: str, default: Sequence[str] | None,
+                    legs: Sequence[str] | None = None) -> tuple[str, ...]:
+    """A gait order: a non-empty list of distinct leg names (of ``legs`` when given).
+
+    ``default`` None makes the field required.
+
+    Raises:
+        ConfigError (``f.error``): naming ``key`` (or ``key[k]`` for a name not in ``legs``).
+    """
+    order = tuple(f.str_list(key, default))
+    if not order:
+        raise f.fail(key, "the gait order is empty", [])
+    if legs is not None:
+        for k, leg in enumerate(order):
+            _check_leg(f, f"{key}[{k}]", leg, legs)
+    if len(set(order)) != len(order):
+        raise f.fail(key, f"a leg appears twice in the gait order {list(order)}", list(order))
+    return order
+
+
+def _check_leg(f: Fields, key: str, name: str, legs: Sequence[str]) -> str:
+    """``name`` if it is one of ``legs``, else the error for ``key`` listing them."""
+    if name not in legs:
+        raise f.fail(key, f"{name!r} is not a leg; legs: " + ", ".join(legs), name)
+    return name
 
 
 def shipped_robots() -> list[str]:

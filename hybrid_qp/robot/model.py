@@ -88,8 +88,8 @@ class KinematicsModel:
         root = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
         b = description.body
         lx, ly, lz = b.size
-        body_inertia = pin.Inertia.FromBox(b.mass, lx, ly, lz)
-        body_inertia = pin.Inertia(b.mass, np.asarray(b.com), body_inertia.inertia)
+        box = pin.Inertia.FromBox(b.mass, lx, ly, lz)  # about the body origin
+        body_inertia = pin.Inertia(b.mass, np.asarray(b.com), box.inertia)
         m.appendBodyToJoint(root, body_inertia, pin.SE3.Identity())
         m.addFrame(pin.Frame("B", root, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
         self.joints: list[Joint] = []
@@ -104,13 +104,13 @@ class KinematicsModel:
             idx: list[int] = []
             chain: list[int] = []
             wheel = None
-            carrier_joint, carrier_place = parent, placement
+            carrier: tuple[int, pin.SE3] | None = None  # the wheel's carrier: joint, placement
             for j in limb.joints:
                 jm = pin.JointModelRZ() if j.type == "revolute" else pin.JointModelPZ()
                 lo = np.array([j.lower]) if np.isfinite(j.lower) else np.array([-1e10])
                 hi = np.array([j.upper]) if np.isfinite(j.upper) else np.array([1e10])
                 if j.role == "wheel":
-                    carrier_joint, carrier_place = parent, placement
+                    carrier = (parent, placement)
                 jid = m.addJoint(parent, jm, placement, f"{limb.name}/{j.name}",
                                  np.array([1e3]), np.array([j.velocity]), lo, hi)
                 distal = _distal(j)
@@ -129,8 +129,8 @@ class KinematicsModel:
                 else:
                     chain.append(k)
                 parent, placement = jid, distal
-            if wheel is None:
-                carrier_joint, carrier_place = parent, placement
+            # without a wheel, the leg-end rides on the last joint's distal frame
+            carrier_joint, carrier_place = carrier if carrier is not None else (parent, placement)
             end_place = carrier_place * rpy_se3(limb.end.xyz, limb.end.rpy)
             cf = m.addFrame(pin.Frame(f"{limb.name}/carrier", carrier_joint, 0, carrier_place,
                                       pin.FrameType.OP_FRAME))
@@ -161,10 +161,13 @@ class KinematicsModel:
 
     # ------------------------------------------------------------------ configuration
     def limb_index(self, name: str) -> LimbIndex:
-        for li in self.limbs:
-            if li.limb.name == name:
-                return li
-        raise KeyError(f"no limb {name!r}; limbs: " + ", ".join(li.limb.name for li in self.limbs))
+        """The :class:`LimbIndex` of the limb called ``name``.
+
+        Raises:
+            DescriptionError: no limb of that name (the message lists the limbs).
+        """
+        limb = self.description.limb(name)
+        return next(li for li in self.limbs if li.limb is limb)
 
     def full_q(self, qj: np.ndarray, T_world_B: pin.SE3 | None = None) -> np.ndarray:
         """Pinocchio configuration ``(7 + n_joints,)`` from a joint vector and a base pose."""
@@ -223,8 +226,7 @@ class KinematicsModel:
         return self.frame_pose(li.end_frame, qj)
 
     # ------------------------------------------------------------------ Jacobians
-    def end_jacobian(self, limb: int | str, qj: np.ndarray,
-                     T_world_B: pin.SE3 | None = None) -> np.ndarray:
+    def end_jacobian(self, limb: int | str, qj: np.ndarray) -> np.ndarray:
         """LOCAL Jacobian of ``"<limb>/end"``: ``(6, 6 + n_joints)``, columns ``(v_B, qj_dot)``.
 
         The twist of E_i relative to the world, in E_i, is ``J @ (v_B, qj_dot)`` with the

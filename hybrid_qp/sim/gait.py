@@ -1,10 +1,14 @@
-"""Gait planning and mode switching for a quadruped hybrid robot (SILO4).
+"""Gait planning and mode switching for a legged hybrid robot.
+
+Nothing here knows a particular robot: the swing order comes from the scenario (by default
+the robot file's ``gait_order``), the nominal leg-ends from the model at ``q0``, and the
+parameters' defaults are the scenario file's (:mod:`hybrid_qp.sim.scenario`).
 
 * **Crawl gait** (McGhee & Frank 1968; paper Section 5): legs swing one at a time in the
-  order of ``GaitConfig.order`` (left-front, right-back, right-front, left-back for SILO4).
-  Each leg slot of ``cycle / 4`` seconds is a **shift** phase with all feet down (phase
-  ``none``), in which the body moves so that the CoM lies inside the triangle of the three
-  feet that will stay down, followed by the **swing** of that leg.
+  order of ``GaitConfig.order`` (``n`` legs). Each leg slot of ``cycle / n`` seconds is a
+  **shift** phase with all feet down (phase ``none``), in which the body moves so that the
+  CoM lies inside the support polygon of the feet that will stay down (a triangle for a
+  quadruped), followed by the **swing** of that leg.
 * **Swing**: the foot follows a semicircle in the vertical plane through its liftoff point
   p0 and its next foothold p1: ``p(s) = m - (d/2) cos(pi s) e + (d/2) sin(pi s) n``
   with ``m = (p0 + p1)/2``, ``d = |p1 - p0|``, ``e = (p1 - p0)/d``, ``n`` the upward unit
@@ -15,17 +19,17 @@
   carried by the path frame at ``t_land + cycle / 2``, so a foot lands half a stride ahead;
   its height comes from the terrain map the planner is given (possibly erroneous).
 * **Body**: follows the feet ("the swing leg is the leader and the body the follower"):
-  it moves only in the shift phases (a discontinuous crawl), from the centre of the four
-  feet towards the centroid of the next support triangle (``com_shift`` of the way), and
+  it moves only in the shift phases (a discontinuous crawl), from the centre of the feet
+  towards the centroid of the next support polygon (``com_shift`` of the way), and
   holds during the swing. Targets come from the *measured* feet, not the nominal stance:
   after a stretch of rolling the legs are no longer at their nominal offsets, and a target
-  computed from the nominal geometry left the CoM outside the next triangle (paper_circle,
+  computed from the nominal geometry left the CoM outside the next support (paper_circle,
   t = 83 s). Moving the body during a swing carried the CoM towards the support edge of the
   front-leg swings (the margin fell from 0.16 to 0.02 in one swing on short_bump).
 * **Mode switching with hysteresis** (paper Section 5): rolling -> walking when
-  ``roll^2 + pitch^2 > a + eps``; walking -> rolling at the end of a cycle (all four feet down)
+  ``roll^2 + pitch^2 > a + eps``; walking -> rolling at the end of a cycle (all feet down)
   when ``roll^2 + pitch^2 < a - eps``. ``roll``/``pitch`` are those of the **support plane**
-  (the least-squares plane through the four leg-ends) by default, because the controllers
+  (the least-squares plane through the leg-ends) by default, because the controllers
   level the body in both modes so the body attitude itself no longer reflects the terrain
   (``criterion = "body"`` uses the body attitude, as printed; ``"lookahead"`` the terrain map
   ahead: the height range within ``lookahead`` metres of the body along the path).
@@ -34,7 +38,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -107,41 +111,50 @@ def support_plane_attitude(points_W: np.ndarray, yaw: float) -> tuple[float, flo
 
 @dataclass(frozen=True)
 class GaitConfig:
-    """Crawl gait parameters.
+    """Crawl gait parameters (their defaults are the scenario file's ``[gait]`` table's).
 
     Attributes:
         order: Leg names in swing order.
         cycle: Duration of one cycle (every leg swings once) [s].
         shift_fraction: Fraction of each leg slot spent shifting the body (all feet down).
         com_shift: Fraction of the way from the body centre to the next support
-            triangle's centroid the CoM is moved before a swing.
+            polygon's centroid the CoM is moved before a swing.
         swing_height: Vertical semi-axis of the swing [m], None for a semicircle.
         lift_margin: Tip-over margin the next support must have before a foot lifts.
         max_wait: Longest postponement of one swing [s]; then the foot lifts anyway.
         wait_boost: While waiting the CoM shift grows by up to this fraction (over a slot).
     """
 
-    order: tuple[str, ...] = ("leg1", "leg4", "leg2", "leg3")
-    cycle: float = 3.5
-    shift_fraction: float = 0.5
-    com_shift: float = 0.3
-    swing_height: float | None = None
-    lift_margin: float = 0.05
-    max_wait: float = 1.75
-    wait_boost: float = 0.8
+    order: tuple[str, ...]
+    cycle: float
+    shift_fraction: float
+    com_shift: float
+    swing_height: float | None
+    lift_margin: float
+    max_wait: float
+    wait_boost: float
 
 
 @dataclass(frozen=True)
 class SwitchConfig:
-    """Mode switching: threshold ``a`` and half-width ``eps`` [rad^2]; criterion."""
+    """Mode switching (defaults: the scenario file's ``[switching]`` table's).
 
-    a: float = math.radians(4.0) ** 2
-    eps: float = 0.3 * math.radians(4.0) ** 2
-    criterion: str = "support_plane"
-    lookahead: float = 0.6
-    lookahead_threshold: float = 0.04
-    enabled: bool = True
-    initial_mode: str = "rolling"
+    Attributes:
+        a, eps: Threshold and hysteresis half-width on ``roll^2 + pitch^2`` [rad^2].
+        criterion: ``support_plane``, ``body`` or ``lookahead`` (module docstring).
+        lookahead: Distance ahead along the path the ``lookahead`` criterion scans [m].
+        lookahead_threshold: Height range within it that means rough terrain [m].
+        enabled: False keeps the initial mode.
+        initial_mode: ``rolling`` or ``walking``.
+    """
+
+    a: float
+    eps: float
+    criterion: str
+    lookahead: float
+    lookahead_threshold: float
+    enabled: bool
+    initial_mode: str
 
 
 class ModeSwitcher:
@@ -187,7 +200,7 @@ class GaitPhase:
         cycle_end: True at the first instant of a new cycle (all feet down).
         slot: Index of the leg slot in the cycle; cycle: number of completed cycles.
         target: The swing foot's foothold (3,) in W.
-        next_swing: In a shift phase, the leg that lifts next (its support triangle is the
+        next_swing: In a shift phase, the leg that lifts next (its support polygon is the
             one the CoM must enter).
     """
 
@@ -218,7 +231,7 @@ class CrawlGait:
     path: CirclePath
     terrain_map: Terrain
     nominal_B: dict[str, np.ndarray]
-    cfg: GaitConfig = field(default_factory=GaitConfig)
+    cfg: GaitConfig
 
     def __post_init__(self) -> None:
         self.t0 = 0.0
@@ -274,12 +287,12 @@ class CrawlGait:
         return self.cfg.cycle / len(self.cfg.order)
 
     def support_target(self, leg: str, feet_W: dict[str, np.ndarray]) -> np.ndarray:
-        """Body target (2,) before ``leg`` lifts: from the centre of the four feet, the fraction
-        ``com_shift`` (times the waiting boost) of the way to the centroid of the other three."""
+        """Body target (2,) before ``leg`` lifts: from the centre of the feet, the fraction
+        ``com_shift`` (times the waiting boost) of the way to the centroid of the others."""
         xy = {k: np.asarray(v, dtype=float)[:2] for k, v in feet_W.items()}
-        c4 = np.mean([xy[k] for k in self.cfg.order], axis=0)
-        c3 = np.mean([xy[k] for k in self.cfg.order if k != leg], axis=0)
-        return c4 + self.cfg.com_shift * self._boost * (c3 - c4)
+        c_all = np.mean([xy[k] for k in self.cfg.order], axis=0)
+        c_support = np.mean([xy[k] for k in self.cfg.order if k != leg], axis=0)
+        return c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
 
     def at(self, t: float, feet_W: dict[str, np.ndarray],
            margin_next: float | None = None, base_xy: np.ndarray | None = None) -> GaitPhase:

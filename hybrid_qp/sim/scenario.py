@@ -10,7 +10,8 @@ Layout (``benchmarks/scenarios/*.toml``)::
     [path]       kind = "circle", radius, period, center, direction, start_angle  (sim/path.py)
     [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid", map_error  (sim/terrain.py)
     [gait]       cycle [s], shift_fraction, com_shift, swing_height [m], order,
-                 lift_margin, max_wait [s], wait_boost (stability-gated lift-off)
+                 lift_margin, max_wait [s], wait_boost (stability-gated lift-off);
+                 order defaults to the robot file's gait_order (robot/description.py)
     [switching]  criterion = "support_plane" | "body" | "lookahead", a, eps [rad^2]
                  (or a_deg, eps_deg in [0, 90] deg: a = radians(a_deg)^2), lookahead [m],
                  lookahead_threshold [m], enabled
@@ -29,7 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_qp.config import Fields, read_toml, resolve_named_file
-from hybrid_qp.exceptions import ScenarioError
+from hybrid_qp.exceptions import HybridQPError, ScenarioError
+from hybrid_qp.robot.description import load_description, read_gait_order
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
 from hybrid_qp.sim.path import CirclePath, path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
@@ -92,11 +94,7 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     tf = f.table("terrain", {"kind": "flat"})
     maps = terrain_maps_from_config(tf, base_dir)
     g = f.table("gait", {})
-    order = tuple(g.str_list("order", ["leg1", "leg4", "leg2", "leg3"]))
-    if not order:
-        raise g.fail("order", "the gait order is empty", [])
-    if len(set(order)) != len(order):
-        raise g.fail("order", f"a leg appears twice in the gait order {list(order)}", list(order))
+    order = read_gait_order(g, "order", None if g.has("order") else _robot_gait_order(f, robot))
     swing_h = g.float("swing_height", 0.0, min=0.0)
     gait = GaitConfig(order=order, cycle=g.float("cycle", 3.5, min=0.0, strict_min=True),
                       shift_fraction=g.float("shift_fraction", 0.5, min=0.0, max=0.9),
@@ -159,6 +157,15 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh if bh > 0 else None, source=str(source))
+
+
+def _robot_gait_order(f: Fields, robot: str) -> tuple[str, ...]:
+    """The robot file's ``gait_order``, the default of ``gait.order``."""
+    try:
+        return load_description(robot).gait_order
+    except HybridQPError as exc:
+        raise f.fail("robot", f"cannot load robot {robot!r} for the default gait order "
+                     f"(give gait.order): {exc}", robot) from None
 
 
 def scenario_path(name_or_path: str | Path) -> Path:

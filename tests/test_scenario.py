@@ -1,0 +1,39 @@
+"""Scenario files (sim/scenario.py): defaults that come from the robot file."""
+
+from __future__ import annotations
+
+import pytest
+
+from hybrid_qp.exceptions import ScenarioError
+from hybrid_qp.robot.description import load_description
+from hybrid_qp.sim.scenario import load_scenario, parse_scenario
+
+
+@pytest.mark.parametrize("robot", ["silo4", "rover"])
+def test_gait_order_defaults_to_the_robot_files(robot):
+    sc = parse_scenario({"duration": 1.0, "robot": robot})
+    assert sc.gait.order == load_description(robot).gait_order
+
+
+def test_a_given_gait_order_wins_and_needs_no_robot_file():
+    sc = parse_scenario({"duration": 1.0, "gait": {"order": ["leg2", "leg1"]}})
+    assert sc.gait.order == ("leg2", "leg1")
+    # with the order given the robot is not read here (the simulation loads it)
+    sc = parse_scenario({"duration": 1.0, "robot": "no_such_robot", "gait": {"order": ["x"]}})
+    assert sc.robot == "no_such_robot"
+
+
+def test_unloadable_robot_without_gait_order_names_the_scenario_field(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('duration = 1.0\nrobot = "no_such_robot"\n')
+    with pytest.raises(ScenarioError, match="give gait.order") as info:
+        load_scenario(path)
+    err = info.value
+    assert (err.source, err.field, err.value) == (str(path), "robot", "no_such_robot")
+    assert "unknown robot 'no_such_robot'" in str(err)
+
+
+def test_shipped_scenarios_give_the_robot_files_order():
+    for name in ("short_bump", "paper_circle"):
+        sc = load_scenario(name)
+        assert sc.gait.order == load_description(sc.robot).gait_order
