@@ -30,7 +30,9 @@ import argparse
 import logging
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -162,6 +164,84 @@ class RunModels:
         return self._cache[k]
 
 
+def _first_cycle(run: RunData) -> Cycle | None:
+    cyc = walking_cycles(run)
+    return cyc[0] if cyc else None
+
+
+@dataclass(frozen=True)
+class _Drawable:
+    """A run a figure can draw, with what the figure needs of it.
+
+    Attributes:
+        run, color, label: The run, its colour and legend label.
+        model: Its kinematics model.
+        cycle: Its first complete walking cycle (figures that need one), else None.
+        leg: The leg drawn (figures of one leg's joints), else None.
+        columns: ``(column in run.q, joint name)`` of that leg's active joints.
+    """
+
+    run: RunData
+    color: str
+    label: str
+    model: KinematicsModel
+    cycle: Cycle | None = None
+    leg: str | None = None
+    columns: tuple[tuple[int, str], ...] = ()
+
+    @property
+    def walking_cycle(self) -> Cycle:
+        """:attr:`cycle` of a run kept by ``_drawable_runs(..., cycle=True)``."""
+        if self.cycle is None:
+            raise RuntimeError(f"{self.label}: kept without a walking cycle")
+        return self.cycle
+
+
+def _drawable_runs(runs: Sequence[RunData], colors: list[str], labels: list[str],
+                   models: RunModels, *, cycle: bool = False, rows: bool = False,
+                   leg: Literal["cycle_leg", "joints_leg"] | None = None
+                   ) -> tuple[list[_Drawable], list[str]]:
+    """The runs a figure can draw, and a skip reason for each other run.
+
+    Args:
+        runs, colors, labels, models: As given to a :data:`FIGURES` builder.
+        cycle: The figure needs a complete walking cycle.
+        rows: The figure needs at least one row.
+        leg: The figure draws one leg's active joints: the attribute of the robot file's
+            :class:`~hybrid_qp.robot.description.FigureLegs` naming the leg.
+    """
+    usable: list[_Drawable] = []
+    reasons: list[str] = []
+    for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
+        cyc = _first_cycle(run) if cycle else None
+        model = models.get(k)
+        if cycle and cyc is None:
+            reasons.append(f"{lab}: no complete walking cycle")
+        elif isinstance(model, str):
+            reasons.append(f"{lab}: {model}")
+        elif rows and run.n_steps == 0:
+            reasons.append(f"{lab}: no rows")
+        elif leg is None:
+            usable.append(_Drawable(run, col, lab, model, cyc))
+        else:
+            name = getattr(model.description.figures, leg)
+            cols = _active_columns(run, model, name)
+            if cols:
+                usable.append(_Drawable(run, col, lab, model, cyc, name, tuple(cols)))
+            else:
+                reasons.append(f"{lab}: no active joint of {name} logged")
+    return usable, reasons
+
+
+def _joint_axes(usable: Sequence[_Drawable], width: float, row_height: float
+                ) -> tuple[Figure, np.ndarray]:
+    """A figure with one axes per drawn joint (the most any run has) sharing the time axis;
+    ``width`` and ``row_height`` in inches."""
+    n_j = max(len(u.columns) for u in usable)
+    fig = _figure(width, row_height * n_j + 0.6)
+    return fig, np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
+
+
 # --------------------------------------------------------------------------- figures
 def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
                 models: RunModels) -> Figure | str:
@@ -218,35 +298,13 @@ def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
     return fig
 
 
-def _first_cycle(run: RunData) -> Cycle | None:
-    cyc = walking_cycles(run)
-    return cyc[0] if cyc else None
-
-
 def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[str],
                      models: RunModels) -> Figure | str:
-    usable: list[tuple[RunData, str, str, Cycle, list[tuple[int, str]], str]] = []
-    reasons = []
-    for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
-        cyc = _first_cycle(run)
-        model = models.get(k)
-        if cyc is None:
-            reasons.append(f"{lab}: no complete walking cycle")
-        elif isinstance(model, str):
-            reasons.append(f"{lab}: {model}")
-        else:
-            leg = model.description.figures.cycle_leg
-            cols = _active_columns(run, model, leg)
-            if cols:
-                usable.append((run, col, lab, cyc, cols, leg))
-            else:
-                reasons.append(f"{lab}: no active joint of {leg} logged")
+    usable, reasons = _drawable_runs(runs, colors, labels, models, cycle=True, leg="cycle_leg")
     if not usable:
         return "; ".join(reasons)
-    n_j = max(len(u[4]) for u in usable)
-    fig = _figure(8.0, 2.2 * n_j + 0.6)
-    axes = np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
-    run0, _, _, cyc0, _, leg0 = usable[0]
+    fig, axes = _joint_axes(usable, 8.0, 2.2)
+    run0, cyc0, leg0 = usable[0].run, usable[0].walking_cycle, usable[0].leg
     for v, s, e in _swings(run0, cyc0):
         t0, t1 = run0.interval_start(s) - cyc0.start, run0.t[e - 1] - cyc0.start
         for ax in axes:
@@ -257,14 +315,15 @@ def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[st
         axes[0].text(0.5 * (t0 + t1), 1.0, f"{run0.legs[v]} swing",
                      transform=axes[0].get_xaxis_transform(), ha="center", va="bottom",
                      fontsize=7)
-    for run, col, lab, cyc, cols, _leg in usable:
+    for u in usable:
+        run, cyc = u.run, u.walking_cycle
         sl = slice(max(cyc.i0 - 1, 0), cyc.i1)  # the states from cycle start to end
-        for r, (c, jname) in enumerate(cols):
-            axes[r].plot(run.t[sl] - cyc.start, np.degrees(run.q[sl, c]), color=col, lw=1.3,
-                         label=f"{lab} ({cyc.duration:.2f} s)")
+        for r, (c, jname) in enumerate(u.columns):
+            axes[r].plot(run.t[sl] - cyc.start, np.degrees(run.q[sl, c]), color=u.color,
+                         lw=1.3, label=f"{u.label} ({cyc.duration:.2f} s)")
             axes[r].set_ylabel(f"{jname} [deg]")
     axes[0].set_title(f"{leg0} active joints over the first walking cycle"
-                      + (f" of {usable[0][2]}" if len(usable) == 1 else ""), pad=14)
+                      + (f" of {usable[0].label}" if len(usable) == 1 else ""), pad=14)
     axes[-1].set_xlabel("time since cycle start [s]")
     axes[0].legend(fontsize=7, loc="lower right")
     for ax in axes:
@@ -289,17 +348,7 @@ def _swings(run: RunData, cyc: Cycle) -> list[tuple[int, int, int]]:
 
 def _fig5_cycle_traces(runs: Sequence[RunData], colors: list[str], labels: list[str],
                        models: RunModels) -> Figure | str:
-    usable = []
-    reasons = []
-    for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
-        cyc = _first_cycle(run)
-        model = models.get(k)
-        if cyc is None:
-            reasons.append(f"{lab}: no complete walking cycle")
-        elif isinstance(model, str):
-            reasons.append(f"{lab}: {model}")
-        else:
-            usable.append((run, col, lab, cyc, model))
+    usable, reasons = _drawable_runs(runs, colors, labels, models, cycle=True)
     if not usable:
         return "; ".join(reasons)
     if len(usable) > MAX_TRACE_RUNS:
@@ -308,7 +357,8 @@ def _fig5_cycle_traces(runs: Sequence[RunData], colors: list[str], labels: list[
     n = len(usable)
     fig = _figure(4.4 * n + 0.4, 7.6)
     axes = np.asarray(fig.subplots(2, n, squeeze=False, height_ratios=(1.6, 1.0)))
-    for c, (run, col, lab, cyc, model) in enumerate(usable):
+    for c, u in enumerate(usable):
+        run, col, lab, cyc, model = u.run, u.color, u.label, u.walking_cycle, u.model
         ax_top, ax_side = axes[0, c], axes[1, c]
         qj = model_joints(run, model)
         rows = np.arange(max(cyc.i0 - 1, 0), cyc.i1)  # the states from cycle start to end
@@ -370,36 +420,20 @@ def _fig5_cycle_traces(runs: Sequence[RunData], colors: list[str], labels: list[
 
 def _fig6_leg_joints(runs: Sequence[RunData], colors: list[str], labels: list[str],
                      models: RunModels) -> Figure | str:
-    usable = []
-    reasons = []
-    for k, (run, col, lab) in enumerate(zip(runs, colors, labels)):
-        model = models.get(k)
-        if isinstance(model, str):
-            reasons.append(f"{lab}: {model}")
-        elif run.n_steps == 0:
-            reasons.append(f"{lab}: no rows")
-        else:
-            leg = model.description.figures.joints_leg
-            cols = _active_columns(run, model, leg)
-            if cols:
-                usable.append((run, col, lab, cols, leg))
-            else:
-                reasons.append(f"{lab}: no active joint of {leg} logged")
+    usable, reasons = _drawable_runs(runs, colors, labels, models, rows=True, leg="joints_leg")
     if not usable:
         return "; ".join(reasons)
-    n_j = max(len(u[3]) for u in usable)
-    fig = _figure(10.0, 2.0 * n_j + 0.6)
-    axes = np.atleast_1d(fig.subplots(n_j, 1, sharex=True))
-    for run, col, lab, cols, _leg in usable:
-        for r, (c, jname) in enumerate(cols):
-            one = len(usable) == 1
-            _shade_walking(axes[r], run, color="0.5" if one else col,
+    fig, axes = _joint_axes(usable, 10.0, 2.0)
+    one = len(usable) == 1
+    for u in usable:
+        for r, (c, jname) in enumerate(u.columns):
+            _shade_walking(axes[r], u.run, color="0.5" if one else u.color,
                            alpha=0.15 if one else 0.08,
-                           label="walking" if one else f"{lab} walking")
-            tt, yy = decimate(run.t, np.degrees(run.q[:, c]))
-            axes[r].plot(tt, yy, color=col, lw=0.9, label=lab)
+                           label="walking" if one else f"{u.label} walking")
+            tt, yy = decimate(u.run.t, np.degrees(u.run.q[:, c]))
+            axes[r].plot(tt, yy, color=u.color, lw=0.9, label=u.label)
             axes[r].set_ylabel(f"{jname} [deg]")
-    axes[0].set_title(f"{usable[0][4]} active joints over the whole run")
+    axes[0].set_title(f"{usable[0].leg} active joints over the whole run")
     axes[0].legend(fontsize=7, loc="best")
     axes[-1].set_xlabel("t [s]")
     for ax in axes:
