@@ -254,7 +254,7 @@ def tip_over(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike) -> TipOve
     """Eqs. (14)-(16): ``lambda_i`` per support edge, ``Lambda_to`` and the margin.
 
     Args:
-        contacts_B: Contact points ``(m, 3)`` [m] in B, ``m >= 3`` (3 walking, 4 rolling).
+        contacts_B: Contact points ``(m, 3)`` [m] in B, ``m >= 3`` (the legs in contact).
         com_B: Centre of mass ``(3,)`` [m] in B.
         up_B: World vertical in B ``(3,)`` (:func:`up_in_body`; normalised here).
 

@@ -33,7 +33,9 @@ def test_unloadable_robot_without_gait_order_names_the_scenario_field(tmp_path):
     assert "unknown robot 'no_such_robot'" in str(err)
 
 
-def test_shipped_scenarios_give_the_robot_files_order():
-    for name in ("short_bump", "paper_circle"):
-        sc = load_scenario(name)
-        assert sc.gait.order == load_description(sc.robot).gait_order
+@pytest.mark.parametrize("name", ["short_bump", "paper_circle", "fault_stuck_joint"])
+def test_shipped_scenarios_crawl_in_the_papers_order(name):
+    """Left-front, right-back, right-front, left-back (paper Section 5), from silo4.toml."""
+    sc = load_scenario(name)
+    assert sc.robot == "silo4"
+    assert sc.gait.order == ("leg1", "leg4", "leg2", "leg3")

@@ -298,7 +298,7 @@ def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
     return fig
 
 
-def _fig4_leg2_cycle(runs: Sequence[RunData], colors: list[str], labels: list[str],
+def _fig4_leg_cycle(runs: Sequence[RunData], colors: list[str], labels: list[str],
                      models: RunModels) -> Figure | str:
     usable, reasons = _drawable_runs(runs, colors, labels, models, cycle=True, leg="cycle_leg")
     if not usable:
@@ -497,7 +497,7 @@ def _dt_line(run: RunData) -> list[tuple[float, str, str]]:
 
 FIGURES: dict[str, Callable[..., Figure | str]] = {
     "fig3_paths.png": _fig3_paths,
-    "fig4_leg2_cycle.png": _fig4_leg2_cycle,
+    "fig4_leg2_cycle.png": _fig4_leg_cycle,
     "fig5_cycle_traces.png": _fig5_cycle_traces,
     "fig6_leg4_joints.png": _fig6_leg_joints,
     "fig7_roll_pitch.png": _fig_series(

@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -349,11 +349,10 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
         raise f.fail("limbs", "a robot needs at least one leg", None)
     gait_order = read_gait_order(f, "gait_order", legs, legs)
     fig = f.table("figures", {})
-    figures = FigureLegs(cycle_leg=_check_leg(fig, "cycle_leg", fig.str("cycle_leg", legs[-1]),
-                                              legs),
-                         joints_leg=_check_leg(fig, "joints_leg",
-                                               fig.str("joints_leg", legs[-1]), legs))
-    fig.check_unknown(["cycle_leg", "joints_leg"])
+    keys = [k.name for k in fields(FigureLegs)]
+    figures = FigureLegs(**{key: _check_leg(fig, key, fig.str(key, legs[-1]), legs)
+                            for key in keys})
+    fig.check_unknown(keys)
     notes = f.table("notes", {}).data
     f.check_unknown(["name", "angle_unit", "dh_convention", "body", "templates", "limbs",
                      "gait_order", "figures", "notes"])
