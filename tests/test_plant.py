@@ -97,7 +97,7 @@ def consistent_rates(model: KinematicsModel, state: PlantState, v_B: np.ndarray)
     for i, li in enumerate(model.legs):
         if not state.stance[i]:
             continue
-        J = model.end_jacobian(i, state.qj, state.T_world_B)
+        J = model.end_jacobian(i, state.qj)
         chain = np.array(li.chain)
         rates = -np.linalg.solve(J[:, 6 + chain], J[:, :6] @ v_B)
         for k, c in enumerate(chain):
