@@ -20,6 +20,7 @@ __all__ = [
     "PartitionError",
     "SolverNotFound",
     "SolverError",
+    "QPProblemError",
 ]
 
 
@@ -89,3 +90,19 @@ class SolverError(HybridQPError, RuntimeError):
     def __init__(self, solver: str, message: str) -> None:
         self.solver = solver
         super().__init__(f"solver {solver}: {message}")
+
+
+class QPProblemError(ConfigError):
+    """A QP (``hybrid_qp.control.solvers.QPProblem``) or a warm start for it is malformed.
+
+    Attributes:
+        message: The bare text, without the ``source: field:`` prefix.
+        source: ``"QPProblem"`` or the ``.npz`` file the problem was loaded from.
+        field: The offending matrix or vector (``"P"``, ``"G"``, ``"lb"``, ``"warm_start"``).
+        value: The offending value (a shape, an entry, a dtype; None when missing).
+    """
+
+    def __init__(self, message: str, source: str | Path | None = None,
+                 field: str | None = None, value: Any = None) -> None:
+        self.message = message
+        super().__init__(message, source, field, value)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -9,6 +10,7 @@ import pinocchio as pin
 
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.formulation import FormulationConfig, load_formulation
+from hybrid_qp.control.solvers import backend_spec
 from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
 from hybrid_qp.robot.model import KinematicsModel
 
@@ -49,17 +51,5 @@ def qp_config(solver: str, *, inequalities: bool, slack: bool,
 
 
 def tight_options(solver: str) -> dict:
-    """Tolerances that let first-order / interior-point backends reach 1e-9-level accuracy."""
-    if solver == "qpsolvers:osqp":
-        return {"eps_abs": 1e-11, "eps_rel": 1e-11, "max_iter": 100000, "polish": True}
-    if solver == "casadi:osqp":
-        return {"osqp": {"eps_abs": 1e-11, "eps_rel": 1e-11, "max_iter": 100000}}
-    if solver == "qpsolvers:proxqp":
-        return {"eps_abs": 1e-11}
-    if solver == "casadi:proxqp":
-        return {"proxqp": {"eps_abs": 1e-11}}
-    if solver == "qpsolvers:clarabel":
-        return {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
-    if solver == "qpsolvers:piqp":
-        return {"eps_abs": 1e-11, "eps_rel": 1e-11}
-    return {}
+    """Options that let ``solver`` reach 1e-9-level accuracy (its spec's, a fresh copy)."""
+    return copy.deepcopy(dict(backend_spec(solver).accuracy.tight_options))

@@ -1,10 +1,13 @@
-"""QP backend registry (control/solvers.py) against closed-form and constructed KKT solutions.
+"""QP solvers (hybrid_qp/control/solvers/) against closed-form and constructed KKT solutions.
 
 Every installed backend (``available_solvers()``) is run on QPs whose solution is known
 without any solver: an equality-only QP (one KKT linear solve), a box-constrained QP with
 diagonal ``P`` (the solution is the clipped unconstrained minimiser), and a QP with
 equalities, inequalities and bounds built backwards from a chosen primal-dual point with a
 strictly complementary active set (so ``x`` *and* the multipliers are known exactly).
+
+The options that make a backend converge tightly and the accuracy then expected of it come
+from its spec (``backend_spec(name).accuracy``), as does its iteration-limit option.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import casadi
 import numpy as np
 import pytest
 import qpsolvers
@@ -23,70 +27,42 @@ import scipy.sparse as spa
 
 from hybrid_qp.control import solvers
 from hybrid_qp.control.solvers import (
+    Accuracy,
     BackendResult,
+    BackendSpec,
     QPDuals,
     QPProblem,
     QPProblemError,
     QPSolver,
     available_solvers,
+    backend_spec,
     make_solver,
+    register_backend,
     register_solver,
+    registry,
 )
+from hybrid_qp.control.solvers.options import merge_options
 from hybrid_qp.exceptions import HybridQPError, SolverError, SolverNotFound
 
 SOLVERS = available_solvers()
 
-# Options that make each backend converge tightly on the small test QPs:
-# - osqp: default eps_abs = eps_rel = 1e-3 (ADMM stops early by design);
-# - proxqp: tighter than its defaults so that box-only problems also reach ~1e-8;
-# - HiGHS: its QP solver adds qp_regularization_value = 1e-7 to the Hessian by default,
-#   which biases x by ~1e-7; 1e-12 removes the bias on these positive definite P.
-TIGHT: dict[str, dict[str, Any]] = {
-    "qpsolvers:osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200_000},
-    "qpsolvers:proxqp": {"eps_abs": 1e-12, "eps_rel": 0.0, "max_iter": 100_000},
-    "qpsolvers:highs": {"qp_regularization_value": 1e-12},
-    "casadi:osqp": {"osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200_000}},
-    "casadi:proxqp": {"proxqp": {"eps_abs": 1e-12, "eps_rel": 0.0, "max_iter": 100_000}},
-    "casadi:highs": {"highs": {"qp_regularization_value": 1e-12}},
-}
-
-# Iteration-limit option of each backend that has one (quadprog has none).
-ITERATION_LIMIT: dict[str, dict[str, Any]] = {
-    "qpsolvers:osqp": {"max_iter": 1},
-    "qpsolvers:proxqp": {"max_iter": 1},
-    "qpsolvers:daqp": {"iter_limit": 1},
-    "qpsolvers:clarabel": {"max_iter": 1},
-    "qpsolvers:piqp": {"max_iter": 1},
-    "qpsolvers:highs": {"qp_iteration_limit": 1},
-    "casadi:osqp": {"osqp": {"max_iter": 1}},
-    "casadi:proxqp": {"proxqp": {"max_iter": 1}},
-    "casadi:qpoases": {"nWSR": 1},
-    "casadi:daqp": {"daqp": {"iter_limit": 1}},
-    "casadi:highs": {"highs": {"qp_iteration_limit": 1}},
-    "casadi:qrqp": {"max_iter": 1},
-    "casadi:hpipm": {"hpipm": {"iter_max": 1}},
-}
-
 
 def x_tol(name: str) -> float:
-    """Accuracy expected of ``name`` on the small test QPs (max-abs error in x).
-
-    Active-set and direct methods (quadprog, daqp, qpOASES, qrqp, HiGHS' QP solver) end
-    on an exact KKT solve of the final active set: round-off only. Interior-point and
-    proximal methods (clarabel, piqp, hpipm, proxqp) stop at a small but finite barrier /
-    proximal parameter. OSQP is a first-order ADMM method whose residuals shrink only
-    linearly, so even with eps_abs = eps_rel = 1e-10 it is trusted to 1e-5 only.
-    """
-    backend = name.split(":", 1)[1]
-    if backend == "osqp":
-        return 1e-5
-    if backend in ("proxqp", "clarabel", "piqp", "hpipm"):
-        return 1e-6
-    return 1e-8
+    """Accuracy expected of ``name`` on the small test QPs (max-abs error in x; its spec's)."""
+    return backend_spec(name).accuracy.x_tol
 
 
 def tight_solver(name: str) -> QPSolver:
-    return make_solver(name, TIGHT.get(name))
+    return make_solver(name, backend_spec(name).accuracy.tight_options)
+
+
+def iteration_limit(name: str) -> dict[str, Any] | None:
+    """Options capping ``name`` at one iteration, or None (no such option)."""
+    options = backend_spec(name).single_iteration_options
+    return None if options is None else dict(options)
+
+
+ITERATION_LIMITED = [s for s in SOLVERS if iteration_limit(s) is not None]
 
 
 # ----------------------------------------------------------------------------------------
@@ -257,12 +233,12 @@ def test_infeasible_not_found(name: str) -> None:
     assert sol.status not in ("solved", "Solved", "PROXQP_SOLVED", "PIQP_SOLVED")
 
 
-@pytest.mark.parametrize("name", [s for s in ITERATION_LIMIT if s in SOLVERS])
+@pytest.mark.parametrize("name", ITERATION_LIMITED)
 def test_iteration_limit_passthrough(name: str) -> None:
     """One iteration cannot solve the random QP (quadprog, exact, can): found=False."""
     problem = random_qp()
     assert make_solver("qpsolvers:quadprog").solve(problem).found
-    limited = make_solver(name, ITERATION_LIMIT[name]).solve(problem)
+    limited = make_solver(name, iteration_limit(name)).solve(problem)
     assert limited.found is False, limited.status
     assert limited.status
     assert limited.extras["backend_success"] is False
@@ -287,8 +263,15 @@ def test_found_requires_small_residual() -> None:
 # ----------------------------------------------------------------------------------------
 # Registry
 # ----------------------------------------------------------------------------------------
+@pytest.fixture
+def scratch_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Registrations made by the test are dropped afterwards."""
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_AVAILABLE", dict(registry._AVAILABLE))
+
+
 def test_expected_backends_registered() -> None:
-    names = set(solvers._REGISTRY)
+    names = set(registry._REGISTRY)
     for b in ("osqp", "proxqp", "daqp", "quadprog", "clarabel", "piqp", "highs"):
         assert f"qpsolvers:{b}" in names
     for p in ("osqp", "proxqp", "qpoases", "daqp", "highs", "qrqp", "hpipm"):
@@ -309,10 +292,8 @@ def test_unknown_solver(name: str) -> None:
         assert s in str(err)
 
 
-def test_uninstalled_solver_not_available(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(solvers, "_REGISTRY", dict(solvers._REGISTRY))
-    monkeypatch.setattr(solvers, "_AVAILABLE", dict(solvers._AVAILABLE))
-
+@pytest.mark.usefixtures("scratch_registry")
+def test_uninstalled_solver_not_available() -> None:
     def factory(name: str, options: Any, primal_tol: float) -> QPSolver:
         raise AssertionError("an unavailable solver must never be built")
 
@@ -328,10 +309,9 @@ def test_uninstalled_solver_not_available(monkeypatch: pytest.MonkeyPatch) -> No
         make_solver("test:broken")
 
 
-def test_register_custom_solver(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The extension point: an adapter solving equality-only QPs by one KKT solve."""
-    monkeypatch.setattr(solvers, "_REGISTRY", dict(solvers._REGISTRY))
-    monkeypatch.setattr(solvers, "_AVAILABLE", dict(solvers._AVAILABLE))
+@pytest.mark.usefixtures("scratch_registry")
+def test_register_custom_solver() -> None:
+    """A new adapter: a QPSolver solving equality-only QPs by one KKT solve."""
 
     class KKT(QPSolver):
         def _solve(self, problem: QPProblem, warm_start: np.ndarray | None) -> BackendResult:
@@ -354,6 +334,78 @@ def test_register_custom_solver(monkeypatch: pytest.MonkeyPatch) -> None:
     register_solver("test:kkt", lambda name, options, tol: KKT(name, options, 1e-3),
                     replace=True)
     assert make_solver("test:kkt").primal_tol == 1e-3
+
+
+# A backend this project does not ship, described by one spec in this module: SCS (the
+# first-order conic solver, as CasADi's superscs plugin), silenced, tightened.
+SUPERSCS = BackendSpec(
+    name="superscs", interface="casadi",
+    default_options={"superscs": {"verbose": 0, "eps": 1e-10, "max_iters": 100_000}},
+    accuracy=Accuracy(x_tol=1e-7),
+)
+
+
+@pytest.mark.usefixtures("scratch_registry")
+def test_register_backend_from_a_spec() -> None:
+    """A new backend = one spec + one registration: usable through make_solver."""
+    if not casadi.has_conic("superscs"):
+        pytest.skip("this CasADi build has no superscs plugin")
+    assert "casadi:superscs" not in available_solvers()
+    register_backend(SUPERSCS)
+    assert "casadi:superscs" in available_solvers()
+    assert backend_spec("casadi:superscs") is SUPERSCS
+    solver = make_solver("casadi:superscs")
+    assert isinstance(solver, registry.ADAPTERS["casadi"])
+    for k in (general_qp(), general_qp(sparse=True)):
+        sol = solver.solve(k.problem, warm_start=k.x)
+        assert sol.found and sol.solver == "casadi:superscs", sol.status
+        np.testing.assert_allclose(sol.x, k.x, rtol=0, atol=SUPERSCS.accuracy.x_tol)
+        assert sol.extras["warm_start"] == "ignored by backend"  # the spec's warm_start
+    with pytest.raises(SolverError, match="already registered"):
+        register_backend(SUPERSCS)
+
+
+@pytest.mark.usefixtures("scratch_registry")
+def test_spec_of_uninstalled_backend_not_available() -> None:
+    for interface in ("qpsolvers", "casadi"):
+        register_backend(BackendSpec(name="no_such_backend", interface=interface))
+        name = f"{interface}:no_such_backend"
+        assert name not in available_solvers()
+        with pytest.raises(SolverNotFound):
+            make_solver(name)
+
+
+@pytest.mark.parametrize("spec", solvers.backends.SHIPPED, ids=lambda s: s.registry_name)
+def test_shipped_spec_served_by_its_interface(spec: BackendSpec) -> None:
+    assert backend_spec(spec.registry_name) is spec
+    if spec.registry_name in SOLVERS:
+        solver = make_solver(spec.registry_name)
+        assert isinstance(solver, registry.ADAPTERS[spec.interface])
+        assert solver.spec is spec
+
+
+@pytest.mark.usefixtures("scratch_registry")
+def test_backend_spec_lookup_errors() -> None:
+    with pytest.raises(SolverNotFound):
+        backend_spec("qpsolvers:gurobi")
+    register_solver("test:factory", lambda name, options, tol: make_solver("qpsolvers:daqp"))
+    with pytest.raises(SolverError, match="not by a BackendSpec"):
+        backend_spec("test:factory")
+
+
+@pytest.mark.parametrize("fields, match", [
+    ({"interface": "cvxpy"}, "unknown interface"),
+    ({"matrix_format": "banded"}, "unknown matrix format"),
+    ({"interface": "casadi", "matrix_format": "dense"}, "either"),
+    ({"status_map": {0: "OK"}}, "status_map is read by the casadi interface only"),
+    ({"rebind_results": True}, "casadi interface only"),
+    ({"interface": "casadi", "read_status": lambda sol: ("solved", None)},
+     "read_status is read by the qpsolvers interface only"),
+    ({"interface": "casadi", "prepare": lambda: None}, "qpsolvers interface only"),
+])
+def test_malformed_spec(fields: dict[str, Any], match: str) -> None:
+    with pytest.raises(SolverError, match=match):
+        BackendSpec(**{"name": "x", "interface": "qpsolvers", **fields})
 
 
 @pytest.mark.parametrize("name", SOLVERS)
@@ -383,14 +435,14 @@ def test_bad_options_argument() -> None:
 
 
 def test_casadi_options_merge_over_silent_defaults() -> None:
-    merged = solvers._merge_options({"osqp": {"verbose": False}, "error_on_fail": False},
+    merged = merge_options({"osqp": {"verbose": False}, "error_on_fail": False},
                                     {"osqp": {"eps_abs": 1e-8}, "error_on_fail": True})
     assert merged == {"osqp": {"verbose": False, "eps_abs": 1e-8}, "error_on_fail": True}
 
 
 @pytest.mark.parametrize("name", [s for s in SOLVERS if s.startswith("casadi:")])
 def test_casadi_conic_built_once_per_structure(name: str) -> None:
-    solver = make_solver(name, TIGHT.get(name))
+    solver = tight_solver(name)
     assert isinstance(solver, solvers.CasadiConicSolver)
     k = general_qp()
     first = solver.solve(k.problem)
@@ -555,13 +607,13 @@ def test_no_backend_prints_to_stdout() -> None:
         import sys
         import numpy as np
         sys.path.insert(0, {tests!r})
-        from test_solvers import general_qp, infeasible_qp, box_qp, ITERATION_LIMIT
+        from test_solvers import general_qp, infeasible_qp, box_qp, iteration_limit
         from hybrid_qp.control.solvers import available_solvers, make_solver
         count = 0
         for name in available_solvers():
             for problem in (general_qp().problem, box_qp().problem, infeasible_qp(),
                             general_qp(sparse=True).problem):
-                for options in (None, ITERATION_LIMIT.get(name)):
+                for options in (None, iteration_limit(name)):
                     solver = make_solver(name, options)
                     solver.solve(problem)
                     solver.solve(problem, warm_start=np.zeros(problem.n))
