@@ -49,12 +49,17 @@ from hybrid_qp.kinematics import Composite, composite
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = [
+    "BODY_COORDS",
     "BODY_QUANTITIES",
     "END_COMPONENTS",
     "SETS",
     "PhasePartition",
     "Partitions",
     "PartitionedSystem",
+    "ZSlices",
+    "body_quantity",
+    "end_quantity",
+    "joint_quantity",
     "quantity_names",
     "euler_rate_matrix",
     "body_rate_transform",
@@ -65,19 +70,70 @@ __all__ = [
     "cli_analyze",
 ]
 
-BODY_QUANTITIES = ("body.x", "body.y", "body.z", "body.roll", "body.pitch", "body.yaw")
+BODY_COORDS = ("x", "y", "z", "roll", "pitch", "yaw")
 END_COMPONENTS = ("vx", "vy", "vz", "wx", "wy", "wz")
 SETS = ("actuated", "unknown", "desired", "known")
+
+
+def body_quantity(coord: str) -> str:
+    """Name of a body quantity: ``body.<coord>``, coord one of :data:`BODY_COORDS`."""
+    return f"body.{coord}"
+
+
+def end_quantity(leg: str, component: str) -> str:
+    """Name of a leg-end twist component in E_i: ``<leg>.end.<component>`` (END_COMPONENTS)."""
+    return f"{leg}.end.{component}"
+
+
+def joint_quantity(leg: str, joint: str) -> str:
+    """Name of a chain joint rate: ``<leg>.<joint>``."""
+    return f"{leg}.{joint}"
+
+
+BODY_QUANTITIES = tuple(body_quantity(c) for c in BODY_COORDS)
 
 
 def quantity_names(model: KinematicsModel) -> list[str]:
     """Names of the entries of ``z`` in order: body (6), leg-ends (6 per leg), chain joints."""
     names = list(BODY_QUANTITIES)
     for li in model.legs:
-        names += [f"{li.limb.name}.end.{c}" for c in END_COMPONENTS]
+        names += [end_quantity(li.limb.name, c) for c in END_COMPONENTS]
     for li in model.legs:
-        names += [f"{li.limb.name}.{model.joints[k].name}" for k in li.chain]
+        names += [joint_quantity(li.limb.name, model.joints[k].name) for k in li.chain]
     return names
+
+
+@dataclass(frozen=True)
+class ZSlices:
+    """Where each kind of quantity sits in ``z`` (the order of :func:`quantity_names`).
+
+    Attributes:
+        n_legs: Number of legs (leg-end blocks of 6, in ``model.legs`` order).
+        n_joints: Number of chain joints (the columns of G).
+    """
+
+    n_legs: int
+    n_joints: int
+
+    @property
+    def body(self) -> slice:
+        """The body rates ``xi_b`` (6, :data:`BODY_COORDS` order)."""
+        return slice(0, 6)
+
+    def end(self, leg: int) -> slice:
+        """The twist of leg-end ``leg`` (index into ``model.legs``) in E_i (6)."""
+        start = 6 + 6 * leg
+        return slice(start, start + 6)
+
+    def end_component(self, leg: int, component: str) -> int:
+        """Index of one leg-end component (one of :data:`END_COMPONENTS`)."""
+        return self.end(leg).start + END_COMPONENTS.index(component)
+
+    @property
+    def joints(self) -> slice:
+        """The chain joint rates ``q'`` (n_joints, in ``Composite.joints`` order)."""
+        start = 6 + 6 * self.n_legs
+        return slice(start, start + self.n_joints)
 
 
 def euler_rate_matrix(roll: float, pitch: float) -> np.ndarray:
@@ -179,6 +235,20 @@ class PartitionedSystem:
         return np.hstack([self.A1, self.A2])
 
     @property
+    def z_slices(self) -> ZSlices:
+        """The layout of ``z`` for this system."""
+        return ZSlices(len(self.comp.legs), len(self.comp.joints))
+
+    def joints_of(self, z_idx: np.ndarray) -> np.ndarray:
+        """Model joint indices of the joint quantities ``z_idx`` (indices into ``z``)."""
+        return self.comp.joints[np.asarray(z_idx) - self.z_slices.joints.start]
+
+    def is_joint(self, zi: int) -> bool:
+        """Whether ``z[zi]`` is a chain joint rate."""
+        sl = self.z_slices.joints
+        return sl.start <= zi < sl.stop
+
+    @property
     def B(self) -> np.ndarray:
         return np.hstack([self.B1, self.B2])
 
@@ -250,7 +320,7 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
     root.check_unknown(["modes", "notes", "robot"])
     names = quantity_names(model)
     legs = [li.limb.name for li in model.legs]
-    joint_role = {f"{li.limb.name}.{model.joints[k].name}": model.joints[k].role
+    joint_role = {joint_quantity(li.limb.name, model.joints[k].name): model.joints[k].role
                   for li in model.legs for k in li.chain}
     phases: dict[tuple[str, str], PhasePartition] = {}
     if not modes.data:
@@ -299,13 +369,12 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
                               + ", ".join(missing[:6]) + (" ..." if len(missing) > 6 else ""),
                               missing[0])
             for i in sets["actuated"]:
-                if not names[i].startswith("body.") and ".end." not in names[i]:
-                    if joint_role.get(names[i]) != "active":
-                        raise mf.fail("actuated", f"{names[i]!r} is a {joint_role.get(names[i])} "
-                                      "joint; only active joints can be actuated", names[i])
-                else:
+                if names[i] not in joint_role:
                     raise mf.fail("actuated", f"{names[i]!r} is not a joint; only active joints "
                                   "can be actuated", names[i])
+                if joint_role[names[i]] != "active":
+                    raise mf.fail("actuated", f"{names[i]!r} is a {joint_role[names[i]]} "
+                                  "joint; only active joints can be actuated", names[i])
             if not sets["actuated"]:
                 raise mf.fail("actuated", f"phase {ph}: no actuated quantity", [])
             phases[(mode, ph)] = PhasePartition(

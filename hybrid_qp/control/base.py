@@ -7,6 +7,19 @@ objective and the tip-over constraints need (joint positions, attitude, contacts
 formulation implements :class:`Controller` and registers a name with
 :func:`register_formulation`.
 
+Success. A step succeeded when :func:`status_ok` says so: its status starts with
+``solved`` (``solved``, ``solved:ill_conditioned``, and backends' ``solved_inaccurate``) or
+is one of :data:`OK_STATUSES` (case-insensitive). The run's metrics count failures with the
+same function.
+
+Solver faults. A scenario can inject solver faults (:mod:`hybrid_qp.sim.faults`) through
+:meth:`Controller.set_fault`: the hook is called once at each solve point of the
+controller and returns the kind of fault to inject there (one of :data:`FAULT_KINDS`) or
+None. The controller realises the fault where its real solver would fail, so that its own
+failure handling is exercised (the pinv law: ``nan`` makes its solution NaN, ``fail`` and
+``max_iter`` raise ``LinAlgError``; the QP: its backend's result is replaced by a failed one,
+``injected:<kind>``, or for ``nan`` by a "found" NaN solution the controller must catch).
+
 Error feedback (resolves the reading note on eq. 20). With ``E = Y_des - Y_msd`` (18), the
 reference fed to (10) is ``Y_cmd' = Y' + kappa E``; if (10) holds, ``Y_msd' = Y_cmd'`` and
 ``E' = Y_des' - Y_msd' = -kappa E``: the error decays as ``exp(-kappa t)``. The printed
@@ -23,10 +36,29 @@ import numpy as np
 
 from hybrid_qp.partition import PartitionedSystem
 
+#: Statuses counted as a successful solve besides those starting with "solved".
+OK_STATUSES: frozenset[str] = frozenset({"ok", "optimal", "success", "succeeded"})
+
+#: Kinds of injected solver fault a :data:`SolverFaultHook` returns.
+FAULT_KINDS = ("fail", "nan", "max_iter")
+
+#: Called once at each solve point; returns the fault kind to inject there or None.
+SolverFaultHook = Callable[[], str | None]
+
+
+def status_ok(status: str) -> bool:
+    """True when a step's (or a backend's) status counts as a success (module docstring)."""
+    s = status.strip().lower()
+    return s.startswith("solved") or s in OK_STATUSES
+
 __all__ = [
+    "FAULT_KINDS",
+    "OK_STATUSES",
     "ControlProblem",
     "StepResult",
     "Controller",
+    "SolverFaultHook",
+    "status_ok",
     "register_formulation",
     "formulation_names",
     "formulation_factory",
@@ -68,7 +100,8 @@ class StepResult:
         z: (n_z,) every quantity rate (X from the solve, Y as commanded).
         qj_dot: (n_joints,) joint rate command: actuated joints and wheel spins
             (``end.vx / r``), zero elsewhere.
-        status: ``solved`` on success; otherwise the backend's status or an error tag.
+        status: ``solved`` on success (see :func:`status_ok`); otherwise ``failed:`` and
+            the backend's status or an error tag.
         solver: Name of the backend (``pinv`` for the pseudo-inverse law).
         fallback: The fallback command used (``""`` when none), e.g. ``pinv`` or ``stop``.
         build_time, solve_time: [s].
@@ -92,7 +125,8 @@ class StepResult:
 
     @property
     def ok(self) -> bool:
-        return self.status.startswith("solved")
+        """Whether the step succeeded (:func:`status_ok` of ``status``)."""
+        return status_ok(self.status)
 
 
 class Controller(Protocol):
@@ -103,6 +137,9 @@ class Controller(Protocol):
     def step(self, problem: ControlProblem) -> StepResult: ...
 
     def reset(self) -> None: ...
+
+    def set_fault(self, hook: SolverFaultHook | None) -> None:
+        """Install (None: remove) the solver fault hook (see the module docstring)."""
 
 
 _REGISTRY: dict[str, Callable[..., Controller]] = {}

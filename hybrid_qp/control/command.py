@@ -30,5 +30,5 @@ def assemble_command(model: KinematicsModel, problem: ControlProblem, X: np.ndar
     qj_dot[actuated_joint_indices(problem)] = X[:part.n_a]
     for k, li in enumerate(model.legs):
         if li.wheel is not None and li.limb.end.radius > 0:
-            qj_dot[li.wheel] = z[6 + 6 * k] / li.limb.end.radius
+            qj_dot[li.wheel] = z[sys.z_slices.end_component(k, "vx")] / li.limb.end.radius
     return z, qj_dot

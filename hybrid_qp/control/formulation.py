@@ -3,7 +3,7 @@
 Layout (every key but ``formulation`` optional; defaults shown)::
 
     name = "qp_qpsolvers_daqp"
-    formulation = "qp"               # "pinv" (the paper's law) or "qp"
+    formulation = "qp"               # "pinv" (the paper's law), "qp", or a registered name
     partitions = "default"           # "default", "paper", or a path to a partitions TOML
     [gains]
     kappa = 2.0                      # error feedback gain [1/s], eqs. (18)-(22)
@@ -19,19 +19,40 @@ Layout (every key but ``formulation`` optional; defaults shown)::
     desired_slack = true             # L1-penalised slack on the desired quantities only
     slack_weight = 1e3               # rho: exact penalty while rho > the row multipliers
     slack_regularization = 1e-4      # eps: quadratic term so every backend sees P > 0
-    position_limits = true           # q + dt X_act within [lower + margin, upper - margin]
+    free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables
+    # the constraint rows, as switches (a fixed set, in this order):
     velocity_limits = true           # |X_act| <= velocity limit
+    position_limits = true           # q + dt X_act within [lower + margin, upper - margin]
     passive_limits = true            # unknown passive joints kept in their limits too
     tip_over = true                  # linearised lambda_i(t + dt) >= lambda_min
     lambda_min = 0.02
     tip_recovery = 2.0               # [1/s] an edge below lambda_min recovers at this rate
     limit_margin = 0.0               # [rad or m]
-    free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables
     [solver]
     name = "qpsolvers:daqp"          # see hybrid_qp.control.solvers.available_solvers()
     fallback = "pinv"                # "pinv" or "stop" when the QP fails
     primal_tol = 1e-6                # a solve is "found" when its primal residual is below
     [solver.options]                 # passed to the backend untouched
+
+The constraint rows can instead be listed, by kind, with their options (then none of the
+switches above may be given)::
+
+    [[qp.rows]]
+    kind = "joint_velocity"          # see hybrid_qp.control.rows.row_kinds()
+    joints = "actuated"
+    [[qp.rows]]
+    kind = "joint_position"
+    joints = "actuated"
+    margin = 0.0
+    [[qp.rows]]
+    kind = "tip_over"
+    lambda_min = 0.02
+    recovery = 2.0
+
+The switches map onto exactly these rows: ``velocity_limits`` -> ``joint_velocity``
+(actuated), ``position_limits`` -> ``joint_position`` (actuated, ``margin = limit_margin``),
+``passive_limits`` -> ``joint_velocity`` + ``joint_position`` (passive), ``tip_over`` ->
+``tip_over`` (``lambda_min``, ``recovery = tip_recovery``). ``qp.rows = []`` lists no row.
 """
 
 from __future__ import annotations
@@ -43,6 +64,14 @@ from typing import Any
 import numpy as np
 
 from hybrid_qp.config import Fields, read_toml, resolve_named_file
+from hybrid_qp.control.base import formulation_names
+from hybrid_qp.control.rows import (
+    ConstraintRow,
+    JointPositionRow,
+    JointVelocityRow,
+    TipOverRow,
+    row_from_table,
+)
 from hybrid_qp.exceptions import FormulationError
 
 __all__ = [
@@ -52,14 +81,24 @@ __all__ = [
     "parse_formulation",
     "formulation_path",
     "FORMULATIONS_DIR",
+    "ROW_SWITCHES",
 ]
 
 FORMULATIONS_DIR = Path(__file__).resolve().parents[2] / "formulations"
 
 
+#: The ``[qp]`` switches that stand for constraint rows (module docstring).
+ROW_SWITCHES = ("position_limits", "velocity_limits", "passive_limits", "tip_over",
+                "lambda_min", "tip_recovery", "limit_margin")
+
+
 @dataclass(frozen=True)
 class QPConfig:
-    """The QP formulation's options (see the module docstring)."""
+    """The QP formulation's options (see the module docstring).
+
+    ``rows`` is the listed rows (``[[qp.rows]]``), or None when the switches say which rows
+    the QP has (:meth:`constraint_rows`); the two are exclusive.
+    """
 
     weight: float = 1.0
     desired_slack: bool = True
@@ -73,6 +112,31 @@ class QPConfig:
     tip_recovery: float = 2.0
     limit_margin: float = 0.0
     free_bound: float = 100.0
+    rows: tuple[ConstraintRow, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.rows is not None:
+            default = QPConfig()
+            for key in ROW_SWITCHES:
+                if getattr(self, key) != getattr(default, key):
+                    raise FormulationError("a row switch cannot be combined with listed rows "
+                                           "(qp.rows): list the row instead", "<QPConfig>",
+                                           f"qp.{key}", getattr(self, key))
+
+    def constraint_rows(self) -> tuple[ConstraintRow, ...]:
+        """The QP's rows in stacking order: the listed ones, or those the switches name."""
+        if self.rows is not None:
+            return self.rows
+        rows: list[ConstraintRow] = []
+        if self.velocity_limits:
+            rows.append(JointVelocityRow("actuated"))
+        if self.position_limits:
+            rows.append(JointPositionRow("actuated", self.limit_margin))
+        if self.passive_limits:
+            rows += [JointVelocityRow("passive"), JointPositionRow("passive", self.limit_margin)]
+        if self.tip_over:
+            rows.append(TipOverRow(self.lambda_min, self.tip_recovery))
+        return tuple(rows)
 
 
 @dataclass(frozen=True)
@@ -126,12 +190,13 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     """Validate a formulation table.
 
     Raises:
-        FormulationError: naming the file and the field (unknown formulation or solver,
-            negative weights or gains, malformed K_act, unknown keys, ...).
+        FormulationError: naming the file and the field (unknown formulation, solver or
+            row kind, negative weights or gains, malformed K_act, a row switch given with
+            ``qp.rows``, unknown keys, ...).
     """
     f = Fields(data, source, "", FormulationError)
     name = f.str("name", Path(str(source)).stem)
-    kind = f.str("formulation", choices=("pinv", "qp"))
+    kind = f.str("formulation", choices=formulation_names())
     partitions = f.str("partitions", "default")
     g = f.table("gains", {})
     kappa = g.float("kappa", 2.0, min=0.0)
@@ -155,6 +220,13 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     unk = p.str("unknown_estimate", "previous", choices=("previous", "current"))
     p.check_unknown(["damping", "unknown_estimate"])
     q = f.table("qp", {})
+    rows = None
+    if q.has("rows"):
+        for key in ROW_SWITCHES:
+            if q.has(key):
+                raise q.fail(key, "a row switch cannot be combined with qp.rows: list the row "
+                             "in qp.rows instead", q.data[key])
+        rows = tuple(row_from_table(r) for r in q.tables("rows"))
     qp = QPConfig(
         weight=q.float("weight", 1.0, min=0.0, strict_min=True),
         desired_slack=q.bool("desired_slack", True),
@@ -167,12 +239,10 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
         lambda_min=q.float("lambda_min", 0.02, min=-1.0, max=1.0),
         tip_recovery=q.float("tip_recovery", 2.0, min=0.0),
         limit_margin=q.float("limit_margin", 0.0, min=0.0),
-        free_bound=q.float("free_bound", 100.0, min=0.0, strict_min=True))
+        free_bound=q.float("free_bound", 100.0, min=0.0, strict_min=True),
+        rows=rows)
     q.check_unknown(["weight", "desired_slack", "slack_weight", "slack_regularization",
-                     "position_limits",
-                     "velocity_limits", "passive_limits", "tip_over", "lambda_min",
-                     "tip_recovery",
-                     "limit_margin", "free_bound"])
+                     "free_bound", "rows", *ROW_SWITCHES])
     s = f.table("solver", {})
     solver = s.str("name", "qpsolvers:daqp")
     fallback = s.str("fallback", "pinv", choices=("pinv", "stop"))

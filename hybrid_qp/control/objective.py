@@ -28,8 +28,7 @@ __all__ = ["ObjectiveValue", "evaluate_objective", "actuated_joint_indices", "z_
 def actuated_joint_indices(problem: ControlProblem) -> np.ndarray:
     """Indices into ``qj`` of the actuated quantities, in X_act order."""
     sys = problem.system
-    n_head = 6 + 6 * len(sys.comp.legs)
-    return sys.comp.joints[sys.part.act - n_head]
+    return sys.joints_of(sys.part.act)
 
 
 def z_to_velocity(problem: ControlProblem, n_joints: int) -> np.ndarray:
@@ -39,11 +38,11 @@ def z_to_velocity(problem: ControlProblem, n_joints: int) -> np.ndarray:
         V (6 + n_joints, n_z) with ``(v_B, qj_dot) = V z``.
     """
     sys = problem.system
+    zs = sys.z_slices
     n_z = sys.M.shape[1]
-    n_head = 6 + 6 * len(sys.comp.legs)
     V = np.zeros((6 + n_joints, n_z))
-    V[:6, :6] = sys.T_b
-    V[6 + sys.comp.joints, n_head + np.arange(len(sys.comp.joints))] = 1.0
+    V[:6, zs.body] = sys.T_b
+    V[6 + sys.comp.joints, np.arange(n_z)[zs.joints]] = 1.0  # one entry per joint column
     return V
 
 

@@ -23,7 +23,12 @@ import time
 
 import numpy as np
 
-from hybrid_qp.control.base import ControlProblem, StepResult, register_formulation
+from hybrid_qp.control.base import (
+    ControlProblem,
+    SolverFaultHook,
+    StepResult,
+    register_formulation,
+)
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.objective import ObjectiveValue, evaluate_objective
@@ -66,6 +71,7 @@ class PinvController:
     def __init__(self, model: KinematicsModel, cfg: FormulationConfig) -> None:
         self.model = model
         self.cfg = cfg
+        self.fault: SolverFaultHook | None = None
         self._K: dict[int, np.ndarray] = {}
         self._prev_unk: dict[tuple[str, str], np.ndarray] = {}
         self._last_key: tuple[str, str] | None = None
@@ -74,24 +80,38 @@ class PinvController:
         self._prev_unk.clear()
         self._last_key = None
 
+    def set_fault(self, hook: SolverFaultHook | None) -> None:
+        """Install the solver fault hook, called once per :meth:`solve`: ``nan`` makes the
+        solution NaN, ``fail`` and ``max_iter`` raise ``LinAlgError("injected:<kind>")``."""
+        self.fault = hook
+
     def K(self, n_a: int) -> np.ndarray:
         if n_a not in self._K:
             self._K[n_a] = self.cfg.K_matrix(n_a)
         return self._K[n_a]
 
-    def solve(self, problem: ControlProblem, obj: ObjectiveValue | None = None
+    def solve(self, problem: ControlProblem
               ) -> tuple[np.ndarray, np.ndarray, ObjectiveValue, float, float]:
-        """Eq. (12): ``(X*, Y_cmd, objective, cond(A), eq. residual)`` without (19)-(20)."""
+        """Eq. (12): ``(X*, Y_cmd, objective, cond(A), eq. residual)`` without (19)-(20).
+
+        Raises:
+            numpy.linalg.LinAlgError: the SVD failed, or an injected ``fail``/``max_iter``.
+        """
+        fault = self.fault() if self.fault is not None else None
+        if fault is not None and fault != "nan":
+            raise np.linalg.LinAlgError(f"injected:{fault}")
         sys = problem.system
         part = sys.part
-        if obj is None:
-            obj = evaluate_objective(self.model, problem, self.cfg.k_to, self.K(part.n_a))
+        obj = evaluate_objective(self.model, problem, self.cfg.k_to, self.K(part.n_a))
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         A, b = sys.A, sys.B @ Y_cmd
         A_pinv, cond = pinv(A, self.cfg.damping)
         X0 = null_space_step(obj, part.n_u, self.cfg.null_space_gain)
         X = A_pinv @ b + X0 - A_pinv @ (A @ X0)
-        return X, Y_cmd, obj, cond, float(np.max(np.abs(A @ X - b))) if b.size else 0.0
+        res = float(np.max(np.abs(A @ X - b))) if b.size else 0.0
+        if fault == "nan":
+            X = np.full_like(X, np.nan)
+        return X, Y_cmd, obj, cond, res
 
     def step(self, problem: ControlProblem) -> StepResult:
         """One control step. A failed or non-finite solve is reported, never raised: the
@@ -105,7 +125,7 @@ class PinvController:
         extras: dict[str, float] = {}
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         try:
-            X, Y_cmd, obj, cond, _ = self.solve(problem)
+            X, _, obj, cond, _ = self.solve(problem)
             extras = {"cond_A": cond, "objective": obj.f, "margin": obj.margin,
                       "Lambda_to": obj.Lambda_to}
             x_unk_now = X[n_a:]
@@ -123,7 +143,6 @@ class PinvController:
                 status = "solved:ill_conditioned"
         except np.linalg.LinAlgError as exc:
             status, fallback = f"failed:{exc}", "stop"
-            Xc = np.zeros(n_a + part.n_u)
         if fallback == "stop":
             Xc = np.zeros(n_a + part.n_u)
             Y_cmd = np.zeros_like(Y_cmd)
@@ -135,9 +154,8 @@ class PinvController:
         z, qj_dot = assemble_command(self.model, problem, Xc, Y_cmd)
         res = sys.residual(Xc, Y_cmd)
         return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot, status=status,
-                          solver="pinv", fallback=fallback, build_time=0.0,
-                          solve_time=time.perf_counter() - t0, active=[], eq_residual=res,
-                          extras=extras)
+                          solver="pinv", fallback=fallback,
+                          solve_time=time.perf_counter() - t0, eq_residual=res, extras=extras)
 
 
 register_formulation("pinv", PinvController)

@@ -1,4 +1,4 @@
-"""Formulation ``qp``: the paper's law as a QP, plus joint limits and tip-over constraints.
+"""Formulation ``qp``: the paper's law as a QP, plus the constraint rows a formulation lists.
 
 Decision ``w = (X, s+, s-)`` with ``X = (X_act, X_unk)`` and an optional slack ``s = s+ - s-``
 on the **desired** quantities only (the kinematic closure (10) and the known quantities
@@ -6,10 +6,10 @@ stay exact, so a relaxed step is still one the robot can execute):
 
     min  1/2 weight |X - X0|^2 + rho 1'(s+ + s-) + 1/2 eps (|s+|^2 + |s-|^2)
     s.t. A X = B1 (Y_des_cmd + s) + B2 Y_kno                (10) with the feedback of (20)
+         the rows of the formulation (:mod:`hybrid_qp.control.rows`), e.g.
          lb <= X_act <= ub                                  position (over dt), velocity limits
          lb <= X_unk[passive] <= ub                         (optional) passive joint limits
          lambda_i + dt (D_X X + D_Y Y_cmd) >= lambda_min    linearised tip-over, legs in contact
-            (an edge below lambda_min: >= lambda_i + tip_recovery dt (lambda_min - lambda_i))
          0 <= s+, s- <= free_bound
 
 ``X0 = -k Gamma`` is the null-space step of (12)-(13). Equivalence with the pinv law: the
@@ -20,22 +20,34 @@ optimum has ``s = 0`` exactly, so the QP equals the pinv law with or without the
 the rows conflict, the desired motion gives way (by the least L1 amount) instead of the solve
 failing, and the step result reports the largest slack.
 
-The QP is built symbolically in CasADi **once per mode/phase and size** (fixed structure,
-numeric data as one packed parameter vector); each step evaluates the built function and
-hands the numeric problem to the configured backend (:mod:`hybrid_qp.control.solvers`).
-A failed solve is reported in the step result and the fallback (``pinv`` law, or ``stop``:
-zero actuated rates) is used and named.
+Variable bounds: the actuated rates are bounded by the bound rows only (unbounded without
+one); every other variable no bound row names gets the finite, never active
+``|w_i| <= free_bound`` (HiGHS' QP solver fails on a few percent of these problems when
+variables are free: measured 4 of 200).
+
+The QP is built symbolically in CasADi **once per mode/phase and row layout** (fixed
+structure, numeric data as one packed parameter vector: the equality blocks, ``X0`` and every
+row's parameters); each step fills the parameters through the rows' numeric paths, evaluates
+the built function and hands the numeric problem to the configured backend
+(:mod:`hybrid_qp.control.solvers`). A failed solve is reported in the step result and the
+fallback (``pinv`` law, or ``stop``: zero actuated rates) is used and named.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from hybrid_qp.control.base import ControlProblem, StepResult, register_formulation
+from hybrid_qp.control.base import (
+    ControlProblem,
+    SolverFaultHook,
+    StepResult,
+    register_formulation,
+)
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.objective import (
@@ -44,29 +56,33 @@ from hybrid_qp.control.objective import (
     evaluate_objective,
 )
 from hybrid_qp.control.pinv import PinvController, null_space_step
-from hybrid_qp.control.solvers import QPProblem, make_solver
+from hybrid_qp.control.rows import Bounds, ConstraintRow, RowContext, RowLayout, RowStep
+from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["QPController", "CasadiQPStructure", "BuiltQP"]
+__all__ = ["QPController", "CasadiQPStructure", "BuiltQP", "injected_solution"]
 
 
 @dataclass
 class CasadiQPStructure:
-    """The symbolic QP of one mode/phase: ``data(p) -> (H, c, C)`` built once.
+    """The symbolic QP of one mode/phase and row layout: ``data(p) -> (H, c, C, h, lb, ub)``.
 
     Attributes:
-        n_X, n_eq, n_tip: Sizes of X, of the equality rows and of the tip-over rows.
+        n_X, n_eq, n_ineq: Sizes of X, of the equality rows and of the inequality rows.
         n_s: Number of slacked desired quantities (``s+`` and ``s-`` each).
         slack: Whether ``s`` is a decision variable.
-        fn: CasADi Function of the packed parameter vector ``p = (vec A, vec B1, X0, vec Gt)``.
+        is_bounds: Per active row (in the formulation's order): whether it is a bound row.
+        fn: CasADi Function of the packed parameter vector
+            ``p = (vec A, vec B1, X0, row parameters...)``.
         build_time: [s] to build it.
     """
 
     n_X: int
     n_eq: int
-    n_tip: int
+    n_ineq: int
     n_s: int
     slack: bool
+    is_bounds: tuple[bool, ...]
     fn: ca.Function
     build_time: float
 
@@ -74,27 +90,26 @@ class CasadiQPStructure:
         # evaluate through a FunctionBuffer bound to preallocated arrays: a keyword call with
         # numpy <-> DM conversions costs ~110 us, the buffered evaluation ~1 us
         n_w = self.fn.size1_out(0)
-        n_r = self.fn.size1_out(2)
         self._p = np.zeros(self.fn.size1_in(0))
-        self._H = np.zeros(n_w * n_w)
-        self._c = np.zeros(n_w)
-        self._C = np.zeros(n_r * n_w)
+        self._out = [np.zeros(self.fn.numel_out(k)) for k in range(self.fn.n_out())]
         self._buf, self._eval = self.fn.buffer()
         self._buf.set_arg(0, memoryview(self._p))  # type: ignore[call-arg, arg-type]
-        for k, out in enumerate((self._H, self._c, self._C)):
+        for k, out in enumerate(self._out):
             self._buf.set_res(k, memoryview(out))  # type: ignore[call-arg, arg-type]
-        self._shapes = ((n_w, n_w), (n_r, n_w))
+        self._shapes = ((n_w, n_w), (self.n_eq + self.n_ineq, n_w))
 
     @classmethod
-    def build(cls, n_X: int, n_eq: int, n_tip: int, n_des: int, slack: bool, weight: float,
-              rho: float, eps: float) -> CasadiQPStructure:
+    def build(cls, n_X: int, n_eq: int, n_des: int, n_a: int, slack: bool, weight: float,
+              rho: float, eps: float, free_bound: float,
+              rows: Sequence[tuple[ConstraintRow, RowLayout]]) -> CasadiQPStructure:
+        """Stack the cost, the equality rows (10) and ``rows`` (each with its layout)."""
         t0 = time.perf_counter()
         n_s = n_des if slack else 0
-        w = ca.SX.sym("w", n_X + 2 * n_s)
+        n_w = n_X + 2 * n_s
+        w = ca.SX.sym("w", n_w)
         A = ca.SX.sym("A", n_eq, n_X)
         B1 = ca.SX.sym("B1", n_eq, n_s)
         X0 = ca.SX.sym("X0", n_X)
-        Gt = ca.SX.sym("Gt", n_tip, n_X)
         X = w[:n_X]
         f = 0.5 * weight * ca.sumsqr(X - X0)
         g_eq = A @ X
@@ -102,27 +117,61 @@ class CasadiQPStructure:
             sp, sm = w[n_X:n_X + n_s], w[n_X + n_s:]
             f = f + rho * (ca.sum1(sp) + ca.sum1(sm)) + 0.5 * eps * (ca.sumsqr(sp) + ca.sumsqr(sm))
             g_eq = g_eq - B1 @ (sp - sm)
-        g = ca.vertcat(g_eq, Gt @ X)
-        p = ca.vertcat(ca.vec(A), ca.vec(B1), X0, ca.vec(Gt))
+        params = [ca.vec(A), ca.vec(B1), X0]
+        g, h = [g_eq], []
+        lo: list[ca.SX] = [ca.SX(-free_bound)] * n_X + [ca.SX(0.0)] * (2 * n_s)
+        hi: list[ca.SX] = [ca.SX(free_bound)] * n_w
+        lo[:n_a] = [ca.SX(-np.inf)] * n_a
+        hi[:n_a] = [ca.SX(np.inf)] * n_a
+        forms = [row.symbolic(X, cls._symbols(k, layout, params), layout)
+                 for k, (row, layout) in enumerate(rows) if not layout.inactive]
+        for form in forms:  # a column a bound row names starts unbounded
+            if isinstance(form, Bounds):
+                for col in form.columns:
+                    lo[col], hi[col] = ca.SX(-np.inf), ca.SX(np.inf)
+        for form in forms:
+            if isinstance(form, Bounds):  # clipped into the interval of the rows before
+                for k, col in enumerate(form.columns):
+                    lo[col], hi[col] = (ca.fmin(ca.fmax(form.lower[k], lo[col]), hi[col]),
+                                        ca.fmin(ca.fmax(form.upper[k], lo[col]), hi[col]))
+            else:
+                g.append(form.expr)
+                h.append(form.upper)
+        is_bounds = tuple(isinstance(form, Bounds) for form in forms)
         H = ca.hessian(f, w)[0]
-        c = ca.substitute(ca.gradient(f, w), w, ca.DM.zeros(w.shape[0]))
-        C = ca.jacobian(g, w)
-        fn = ca.Function("hybrid_qp_data", [p], [ca.densify(H), ca.densify(c), ca.densify(C)])
-        return cls(n_X, n_eq, n_tip, n_s, slack, fn, time.perf_counter() - t0)
+        c = ca.substitute(ca.gradient(f, w), w, ca.DM.zeros(n_w))
+        C = ca.jacobian(ca.vertcat(*g), w)
+        fn = ca.Function("hybrid_qp_data", [ca.vertcat(*params)],
+                         [ca.densify(H), ca.densify(c), ca.densify(C),
+                          ca.densify(ca.vertcat(ca.SX(0, 1), *h)),
+                          ca.densify(ca.vertcat(*lo)), ca.densify(ca.vertcat(*hi))])
+        n_ineq = sum(int(x.shape[0]) for x in h)
+        return cls(n_X, n_eq, n_ineq, n_s, slack, is_bounds, fn, time.perf_counter() - t0)
 
-    def pack(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray, Gt: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _symbols(k: int, layout: RowLayout, params: list[ca.SX]) -> dict[str, ca.SX]:
+        """Parameter symbols of row ``k``, appended (vectorised) to ``params``."""
+        p = {name: ca.SX.sym(f"row{k}_{name}", *shape) for name, shape in layout.params}
+        params += [ca.vec(x) for x in p.values()]
+        return p
+
+    def pack(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray,
+             steps: Sequence[RowStep]) -> np.ndarray:
         """The packed parameter vector (column-major, as ``casadi.vec``)."""
         parts = [A.ravel(order="F")]
         if self.slack:
             parts.append(B1.ravel(order="F"))
-        return np.concatenate(parts + [X0, Gt.ravel(order="F")])
+        return np.concatenate(parts + [X0] + [s.packed() for s in steps
+                                              if not s.layout.inactive])
 
-    def data(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray, Gt: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        self._p[:] = self.pack(A, B1, X0, Gt)
+    def data(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray, steps: Sequence[RowStep]
+             ) -> tuple[np.ndarray, ...]:
+        """``(H (n_w, n_w), c (n_w,), C (n_eq + n_ineq, n_w), h (n_ineq,), lb, ub (n_w,))``."""
+        self._p[:] = self.pack(A, B1, X0, steps)
         self._eval()
-        return (self._H.reshape(self._shapes[0], order="F").copy(), self._c.copy(),
-                self._C.reshape(self._shapes[1], order="F").copy())
+        H, c, C, h, lb, ub = self._out
+        return (H.reshape(self._shapes[0], order="F").copy(), c.copy(),
+                C.reshape(self._shapes[1], order="F").copy(), h.copy(), lb.copy(), ub.copy())
 
 
 @dataclass
@@ -137,6 +186,15 @@ class BuiltQP:
     build_time: float
 
 
+def injected_solution(kind: str, n: int, solver: str) -> QPSolution:
+    """What a backend returns under an injected fault (:data:`~hybrid_qp.control.base.FAULT_KINDS`):
+    ``nan``: "found" with a NaN solution; ``fail``/``max_iter``: not found."""
+    status = {"nan": "injected:nan", "max_iter": "injected:max_iter"}.get(kind, "injected:fail")
+    return QPSolution(x=np.full(n, np.nan), found=kind == "nan", status=status, solver=solver,
+                      iterations=None, solve_time=0.0, build_time=0.0,
+                      primal_residual=float("nan"))
+
+
 class QPController:
     """The QP formulation. Never raises on a failed solve: the result says what happened."""
 
@@ -145,91 +203,71 @@ class QPController:
     def __init__(self, model: KinematicsModel, cfg: FormulationConfig) -> None:
         self.model = model
         self.cfg = cfg
+        self.rows = cfg.qp.constraint_rows()
         self.solver = make_solver(cfg.solver, cfg.solver_options, primal_tol=cfg.primal_tol)
+        self.fault: SolverFaultHook | None = None
         self._pinv = PinvController(model, cfg)
-        self._structures: dict[tuple[str, str, int, int, int, int], CasadiQPStructure] = {}
+        self._structures: dict[tuple[object, ...], CasadiQPStructure] = {}
         self._warm: dict[tuple[str, str], np.ndarray] = {}
 
     def reset(self) -> None:
         self._warm.clear()
         self._pinv.reset()
 
-    def structure(self, key: tuple[str, str, int, int, int, int]
-                  ) -> tuple[CasadiQPStructure, bool]:
-        """The structure for ``(mode, phase, n_X, n_eq, n_tip, n_des)``; built on first use."""
-        if key in self._structures:
-            return self._structures[key], False
-        q = self.cfg.qp
-        st = CasadiQPStructure.build(key[2], key[3], key[4], key[5], q.desired_slack,
-                                     q.weight, q.slack_weight, q.slack_regularization)
-        self._structures[key] = st
-        return st, True
+    def set_fault(self, hook: SolverFaultHook | None) -> None:
+        """Install the solver fault hook, called once per backend solve (its fallback pinv
+        law is not faulted)."""
+        self.fault = hook
+
+    def structure(self, mode: str, phase: str, n_X: int, n_eq: int, n_des: int, n_act: int,
+                  steps: Sequence[RowStep]) -> CasadiQPStructure:
+        """The structure for this mode/phase, sizes and row layouts; built on first use."""
+        key = (mode, phase, n_X, n_eq, n_des, n_act, tuple(s.layout for s in steps))
+        if key not in self._structures:
+            q = self.cfg.qp
+            self._structures[key] = CasadiQPStructure.build(
+                n_X, n_eq, n_des, n_act, q.desired_slack, q.weight, q.slack_weight,
+                q.slack_regularization, q.free_bound,
+                [(row, s.layout) for row, s in zip(self.rows, steps)])
+        return self._structures[key]
 
     def build(self, problem: ControlProblem) -> tuple[BuiltQP, np.ndarray, ObjectiveValue]:
         """Build the numeric QP of this step (no solve). Returns ``(qp, Y_cmd, objective)``."""
         t0 = time.perf_counter()
-        cfg, q = self.cfg, self.cfg.qp
+        cfg = self.cfg
         model = self.model
         sys = problem.system
         part = sys.part
         obj = evaluate_objective(model, problem, cfg.k_to, self._pinv.K(part.n_a))
         Y_cmd = problem.Y_rate + cfg.kappa * problem.E
-        A = sys.A
-        b = sys.B @ Y_cmd
         X0 = null_space_step(obj, part.n_u, cfg.null_space_gain)
-        n_X, n_eq = A.shape[1], A.shape[0]
-        dt = problem.dt
-        tip = q.tip_over and obj.lambdas.size >= 3
-        if tip:
-            D_X = obj.D_z[:, part.X]
-            D_Y = obj.D_z[:, part.Y]
-            Gt = -dt * D_X
-            # lambda_i(t + dt) >= lambda_min; an edge already below lambda_min must recover
-            # at the rate tip_recovery (so the rows stay feasible instead of demanding a jump)
-            lam = obj.lambdas
-            target = np.where(lam >= q.lambda_min, q.lambda_min,
-                              lam + q.tip_recovery * dt * (q.lambda_min - lam))
-            h = lam - target + dt * (D_Y @ Y_cmd)
-        else:
-            Gt = np.zeros((0, n_X))
-            h = np.zeros(0)
-        st, _ = self.structure((part.mode, part.phase, n_X, n_eq, Gt.shape[0], part.n_d))
-        H, c, C = st.data(A, sys.B1, X0, Gt)
-        n_w = H.shape[0]
-        # every variable gets a finite (never active) bound: HiGHS' QP solver fails on a few
-        # percent of these problems when variables are free (measured: 4 of 200)
-        lb = np.full(n_w, -q.free_bound)
-        ub = np.full(n_w, q.free_bound)
-        lb[n_X:] = 0.0  # s+, s- >= 0
-        bound_names = [""] * n_w
-        n_head = 6 + 6 * len(sys.comp.legs)
-        cols = list(enumerate(part.act))
-        if q.passive_limits:
-            cols += [(part.n_a + k, zi) for k, zi in enumerate(part.unk)
-                     if zi >= n_head and model.roles[sys.comp.joints[zi - n_head]] == "passive"]
-        for xi, zi in cols:
-            j = int(sys.comp.joints[zi - n_head])
-            is_act = xi < part.n_a
-            lo, hi = -np.inf, np.inf
-            if q.velocity_limits or not is_act:
-                lo, hi = -model.velocity[j], model.velocity[j]
-            if q.position_limits or not is_act:
-                plo = (model.lower[j] + q.limit_margin - problem.qj[j]) / dt
-                phi = (model.upper[j] - q.limit_margin - problem.qj[j]) / dt
-                lo, hi = max(lo, plo), min(hi, phi)
-            if lo > hi:  # already beyond a limit: move back at the velocity limit
-                if problem.qj[j] < model.lower[j] + q.limit_margin:
-                    lo = hi
-                else:
-                    hi = lo
-            lb[xi], ub[xi] = lo, hi
+        n_X, n_eq = sys.A.shape[1], sys.A.shape[0]
+        ctx = RowContext(model, problem, obj, Y_cmd)
+        steps = [row.numeric(ctx) for row in self.rows]
+        st = self.structure(part.mode, part.phase, n_X, n_eq, part.n_d, part.n_a, steps)
+        H, c, C, h, lb, ub = st.data(sys.A, sys.B1, X0, steps)
+        bound_names = [""] * H.shape[0]
+        for xi, j in enumerate(sys.joints_of(part.act)):
             bound_names[xi] = model.joint_names[j]
-        # tip-over rows as G w <= h:  -dt D_X X <= lambda - lambda_min + dt D_Y Y_cmd
-        prob = QPProblem(P=H, q=c, A=C[:n_eq], b=b, G=C[n_eq:] if tip else None,
-                         h=h if tip else None, lb=lb, ub=ub)
-        row_names = [f"tip_over:edge{k}" for k in range(Gt.shape[0])] if tip else []
+        row_names: list[str] = []
+        for s, is_bounds in zip([s for s in steps if not s.layout.inactive], st.is_bounds):
+            if is_bounds:
+                for col, name in zip(s.layout.columns, s.names):
+                    bound_names[col] = name
+            else:
+                row_names += s.names
+        ineq = st.n_ineq > 0
+        prob = QPProblem(P=H, q=c, A=C[:n_eq], b=sys.B @ Y_cmd, G=C[n_eq:] if ineq else None,
+                         h=h if ineq else None, lb=lb, ub=ub)
         return (BuiltQP(prob, n_X, st.n_s, row_names, bound_names, time.perf_counter() - t0),
                 Y_cmd, obj)
+
+    def _solve(self, prob: QPProblem, warm: np.ndarray | None) -> QPSolution:
+        """The backend's solve, or the injected fault the hook asks for."""
+        kind = self.fault() if self.fault is not None else None
+        if kind is None:
+            return self.solver.solve(prob, warm_start=warm)
+        return injected_solution(kind, prob.P.shape[0], self.solver.name)
 
     def step(self, problem: ControlProblem) -> StepResult:
         sys = problem.system
@@ -240,25 +278,22 @@ class QPController:
         warm = self._warm.get(key)
         if warm is not None and warm.shape[0] != prob.P.shape[0]:
             warm = None
-        sol = self.solver.solve(prob, warm_start=warm)
-        status = sol.status if sol.found else (sol.status or "failed")
+        sol = self._solve(prob, warm)
         fallback = ""
-        x = sol.x if sol.x is not None else None
+        x = sol.x
         if sol.found and x is not None and np.all(np.isfinite(x)):
             status = "solved"
             self._warm[key] = x.copy()
             X = x[:built.n_X]
         else:
-            status = f"failed:{status}"
+            status = f"failed:{sol.status if sol.found else (sol.status or 'failed')}"
             self._warm.pop(key, None)
-            if self.cfg.fallback == "pinv":
-                fb = self._pinv.step(problem)
-                fallback = "pinv" if fb.ok else "stop"
-                X = np.concatenate([fb.x_act, fb.x_unk]) if fb.ok else np.zeros(built.n_X)
+            fb = self._pinv.step(problem) if self.cfg.fallback == "pinv" else None
+            if fb is not None and fb.ok:
+                fallback = "pinv"
+                X = np.concatenate([fb.x_act, fb.x_unk])
             else:
                 fallback = "stop"
-                X = np.zeros(built.n_X)
-            if fallback == "stop":
                 X = np.zeros(built.n_X)
         slack_max = 0.0
         n_s = built.n_s

@@ -23,7 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hybrid_qp.partition import PartitionedSystem, PhasePartition
+from hybrid_qp.partition import (
+    END_COMPONENTS,
+    PartitionedSystem,
+    PhasePartition,
+    body_quantity,
+    end_quantity,
+)
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.gait import GaitPhase
 from hybrid_qp.sim.path import CirclePath, wrap_angle
@@ -41,17 +47,17 @@ class ReferenceContext:
         terrain_map: The controller's terrain map.
         lateral: {leg: lateral offset of its side circle [m], +left}.
         longitudinal: {leg: longitudinal offset of its nominal point from the body [m]}.
-        k_lat: Lateral-error steering gain [1/m].
         body_height: Desired body height above the mean contact height [m] (used when
-            ``body.z`` is desired/known).
+            ``body.z`` is desired/known): the scenario's, or the robot's nominal one.
+        k_lat: Lateral-error steering gain [1/m].
     """
 
     path: CirclePath
     terrain_map: Terrain
     lateral: dict[str, float]
     longitudinal: dict[str, float]
+    body_height: float
     k_lat: float = 5.0
-    body_height: float = 0.3245
 
 
 def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
@@ -62,12 +68,12 @@ def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) ->
 def _set_leg(rates: dict[str, float], errors: dict[str, float], leg: str, R_WE: np.ndarray,
              v_W: np.ndarray, e_W: np.ndarray, w_W: np.ndarray, ew_W: np.ndarray) -> None:
     v, e, w, ew = R_WE.T @ v_W, R_WE.T @ e_W, R_WE.T @ w_W, R_WE.T @ ew_W
-    for k, c in enumerate(("vx", "vy", "vz")):
-        rates[f"{leg}.end.{c}"] = float(v[k])
-        errors[f"{leg}.end.{c}"] = float(e[k])
-    for k, c in enumerate(("wx", "wy", "wz")):
-        rates[f"{leg}.end.{c}"] = float(w[k])
-        errors[f"{leg}.end.{c}"] = float(ew[k])
+    for k, c in enumerate(END_COMPONENTS[:3]):
+        rates[end_quantity(leg, c)] = float(v[k])
+        errors[end_quantity(leg, c)] = float(e[k])
+    for k, c in enumerate(END_COMPONENTS[3:]):
+        rates[end_quantity(leg, c)] = float(w[k])
+        errors[end_quantity(leg, c)] = float(ew[k])
 
 
 def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: ReferenceContext,
@@ -92,14 +98,16 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
         bp, bv = gait.body_p, gait.body_v
     else:
         bp, bv = path.point(t), path.velocity(t)
-    rates["body.x"], rates["body.y"] = float(bv[0]), float(bv[1])
-    errors["body.x"], errors["body.y"] = float(bp[0] - base[0]), float(bp[1] - base[1])
+    bx, by, bz = body_quantity("x"), body_quantity("y"), body_quantity("z")
+    roll, pitch, yaw = body_quantity("roll"), body_quantity("pitch"), body_quantity("yaw")
+    rates[bx], rates[by] = float(bv[0]), float(bv[1])
+    errors[bx], errors[by] = float(bp[0] - base[0]), float(bp[1] - base[1])
     zc = np.mean([p.translation[2] for p in poses])
-    rates["body.z"], errors["body.z"] = 0.0, float(zc + ctx.body_height - base[2])
-    rates["body.roll"], errors["body.roll"] = 0.0, float(-rpy[0])
-    rates["body.pitch"], errors["body.pitch"] = 0.0, float(-rpy[1])
-    rates["body.yaw"] = yaw_rate
-    errors["body.yaw"] = float(wrap_angle(path.heading(t) - rpy[2]))
+    rates[bz], errors[bz] = 0.0, float(zc + ctx.body_height - base[2])
+    rates[roll], errors[roll] = 0.0, float(-rpy[0])
+    rates[pitch], errors[pitch] = 0.0, float(-rpy[1])
+    rates[yaw] = yaw_rate
+    errors[yaw] = float(wrap_angle(path.heading(t) - rpy[2]))
     x_p, y_p, yaw_p = path.body_pose(t)
     for li, T in zip(model.legs, poses):
         leg = li.limb.name

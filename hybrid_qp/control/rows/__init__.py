@@ -1,0 +1,41 @@
+"""Constraint rows of the QP: one row type per module, symbolic first (see ``base``).
+
+Built-in kinds: ``joint_velocity``, ``joint_position`` (bounds on joint rates) and
+``tip_over`` (inequality rows). A new kind is one module here (or anywhere) defining a
+:class:`ConstraintRow` and calling :func:`register_row`; a formulation file lists it in
+``[[qp.rows]]``.
+"""
+
+from __future__ import annotations
+
+from hybrid_qp.control.rows.base import (
+    Bounds,
+    ConstraintRow,
+    Inequality,
+    RowContext,
+    RowLayout,
+    RowStep,
+    register_row,
+    row_class,
+    row_from_table,
+    row_kinds,
+)
+from hybrid_qp.control.rows.joint_position import JointPositionRow
+from hybrid_qp.control.rows.joint_velocity import JointVelocityRow
+from hybrid_qp.control.rows.tip_over import TipOverRow
+
+__all__ = [
+    "Bounds",
+    "ConstraintRow",
+    "Inequality",
+    "JointPositionRow",
+    "JointVelocityRow",
+    "RowContext",
+    "RowLayout",
+    "RowStep",
+    "TipOverRow",
+    "register_row",
+    "row_class",
+    "row_from_table",
+    "row_kinds",
+]

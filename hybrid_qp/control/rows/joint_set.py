@@ -1,0 +1,31 @@
+"""The joint variables a joint row bounds.
+
+``X = (X_act, X_unk)``. ``"actuated"``: every actuated rate (all are joint rates);
+``"passive"``: the unknown rates of passive chain joints (their limits still hold on the
+robot, so a formulation may keep them in range too).
+"""
+
+from __future__ import annotations
+
+from hybrid_qp.control.rows.base import RowContext
+
+__all__ = ["JOINT_SETS", "joint_columns"]
+
+JOINT_SETS = ("actuated", "passive")
+
+
+def joint_columns(ctx: RowContext, which: str) -> tuple[list[int], list[int]]:
+    """``(columns into X, model joint indices)`` of the joint set ``which`` (JOINT_SETS)."""
+    sys = ctx.problem.system
+    part = sys.part
+    if which == "actuated":
+        return list(range(part.n_a)), [int(j) for j in sys.joints_of(part.act)]
+    cols: list[int] = []
+    joints: list[int] = []
+    for k, zi in enumerate(part.unk):
+        if sys.is_joint(int(zi)):
+            j = int(sys.joints_of(zi))
+            if ctx.model.roles[j] == "passive":
+                cols.append(part.n_a + k)
+                joints.append(j)
+    return cols, joints

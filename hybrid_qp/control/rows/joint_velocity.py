@@ -1,0 +1,49 @@
+"""Row ``joint_velocity``: ``|X_j| <= v_j``, the velocity limit of each joint of a set.
+
+Options: ``joints = "actuated" | "passive"`` (:mod:`~hybrid_qp.control.rows.joint_set`).
+Parameters: ``v`` (n, 1) the velocity limits [rad/s or m/s] of the bounded joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi as ca
+
+from hybrid_qp.config import Fields
+from hybrid_qp.control.rows.base import (
+    Bounds,
+    ConstraintRow,
+    RowContext,
+    RowLayout,
+    RowStep,
+    register_row,
+)
+from hybrid_qp.control.rows.joint_set import JOINT_SETS, joint_columns
+
+__all__ = ["JointVelocityRow"]
+
+
+@dataclass(frozen=True)
+class JointVelocityRow(ConstraintRow):
+    """Bounds ``-v <= X[columns] <= v``."""
+
+    joints: str = "actuated"
+
+    @classmethod
+    def from_options(cls, f: Fields) -> JointVelocityRow:
+        return cls(joints=f.str("joints", "actuated", choices=JOINT_SETS))
+
+    def numeric(self, ctx: RowContext) -> RowStep:
+        cols, joints = joint_columns(ctx, self.joints)
+        n = len(cols)
+        layout = RowLayout(n, (("v", (n, 1)),), tuple(cols))
+        return RowStep(layout, {"v": ctx.model.velocity[joints]},
+                       [ctx.model.joint_names[j] for j in joints])
+
+    def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Bounds:
+        return Bounds(layout.columns, -p["v"], p["v"])
+
+
+register_row("joint_velocity", JointVelocityRow)

@@ -1,0 +1,72 @@
+"""Row ``tip_over``: the linearised tip-over measures of the next step stay above a floor.
+
+With ``lambda`` (m,) the per-edge measures of the support polygon of the legs in contact
+(:mod:`hybrid_qp.stability`) and ``d lambda / dt = D_X X + D_Y Y_cmd``
+(:func:`~hybrid_qp.control.objective.evaluate_objective`)::
+
+    lambda + dt (D_X X + D_Y Y_cmd) >= target,
+    target = lambda_min                                       where lambda >= lambda_min
+             lambda + recovery dt (lambda_min - lambda)        elsewhere
+
+(an edge already below ``lambda_min`` recovers at the rate ``recovery`` instead of demanding
+a jump, so the rows stay feasible), as ``G X <= h``: ``-dt D_X X <= lambda - target + dt D_Y
+Y_cmd``. Inactive (no rows) with fewer than three legs in contact: no support polygon.
+
+Options: ``lambda_min`` (in [-1, 1]), ``recovery`` [1/s] (>= 0).
+Parameters: ``lam`` (m, 1), ``D_X`` (m, n_X), ``dlam_Y`` (m, 1) ``= D_Y Y_cmd`` [1/s],
+``dt`` (1, 1) [s]. Rows are named ``tip_over:edge<k>`` (support order).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hybrid_qp.config import Fields
+from hybrid_qp.control.rows.base import (
+    ConstraintRow,
+    Inequality,
+    RowContext,
+    RowLayout,
+    RowStep,
+    register_row,
+)
+
+__all__ = ["TipOverRow"]
+
+
+@dataclass(frozen=True)
+class TipOverRow(ConstraintRow):
+    """``lambda_i(t + dt) >= lambda_min`` linearised, per edge of the support polygon."""
+
+    lambda_min: float = 0.02
+    recovery: float = 2.0
+
+    @classmethod
+    def from_options(cls, f: Fields) -> TipOverRow:
+        return cls(lambda_min=f.float("lambda_min", 0.02, min=-1.0, max=1.0),
+                   recovery=f.float("recovery", 2.0, min=0.0))
+
+    def numeric(self, ctx: RowContext) -> RowStep:
+        obj = ctx.objective
+        if obj.lambdas.size < 3:
+            return RowStep(RowLayout(0), {}, [])
+        part = ctx.problem.system.part
+        m, n_X = obj.lambdas.size, part.n_a + part.n_u
+        layout = RowLayout(m, (("lam", (m, 1)), ("D_X", (m, n_X)), ("dlam_Y", (m, 1)),
+                               ("dt", (1, 1))))
+        values = {"lam": obj.lambdas, "D_X": obj.D_z[:, part.X],
+                  "dlam_Y": obj.D_z[:, part.Y] @ ctx.Y_cmd, "dt": np.array([ctx.problem.dt])}
+        return RowStep(layout, values, [f"tip_over:edge{k}" for k in range(m)])
+
+    def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Inequality:
+        lam, dt = p["lam"], p["dt"]
+        target = ca.if_else(lam >= self.lambda_min, self.lambda_min,
+                            lam + self.recovery * dt * (self.lambda_min - lam))
+        return Inequality(ca.mtimes(-dt * p["D_X"], X), lam - target + dt * p["dlam_Y"])
+
+
+register_row("tip_over", TipOverRow)
