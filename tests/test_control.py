@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pinocchio as pin
 import pytest
-from control_problems import PHASES, qp_config, random_problem, silo4_partitions, tight_options
+from control_problems import PHASES, qp_config, random_problem, silo4_partitions
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -80,8 +80,11 @@ def test_command_maps_actuated_rates_and_wheel_spins(silo4_model, parts, pinv_ct
     r = pinv_ctrl.step(pb)
     act = actuated_joint_indices(pb)
     np.testing.assert_allclose(r.qj_dot[act], r.x_act)
+    zs = pb.system.z_slices
     for k, li in enumerate(silo4_model.legs):
-        assert r.qj_dot[li.wheel] == pytest.approx(r.z[6 + 6 * k] / 0.06)
+        vx = r.z[zs.end_component(k, "vx")]
+        assert pb.system.part.names[zs.end_component(k, "vx")] == f"{li.limb.name}.end.vx"
+        assert r.qj_dot[li.wheel] == pytest.approx(vx / 0.06)
     passive = [i for i, role in enumerate(silo4_model.roles) if role == "passive"]
     assert np.all(r.qj_dot[passive] == 0.0)
 
@@ -246,8 +249,7 @@ def test_qp_tip_over_rows_hold_lambda_min_where_pinv_does_not(silo4_model, parts
 
 def _joint_rates(m, pb, z):
     qd = np.zeros(m.n_joints)
-    n_head = 6 + 6 * len(m.legs)
-    qd[pb.system.comp.joints] = z[n_head:]
+    qd[pb.system.comp.joints] = z[pb.system.z_slices.joints]
     return qd
 
 
@@ -310,7 +312,12 @@ def test_near_singular_configuration_gives_finite_rates_and_a_status(silo4_model
     for name in ("paper_pinv", "qp_qpsolvers_daqp", "qp_equality_only", "qp_casadi_qpoases"):
         r = make_controller(m, load_formulation(name)).step(pb)
         assert np.all(np.isfinite(r.qj_dot)), name
-        assert isinstance(r.status, str) and r.status, name
+        # either a success, or a failure that says so and names the command it used instead
+        assert r.ok == (not r.fallback), (name, r.status, r.fallback)
+        assert r.ok or (r.status.startswith("failed:") and r.fallback in ("pinv", "stop")), (
+            name, r.status, r.fallback)
+        if r.ok:
+            assert r.eq_residual < 1e-6, (name, r.eq_residual)
     r = make_controller(m, load_formulation("paper_pinv")).step(pb)
     assert r.status == "solved:ill_conditioned"
 
@@ -327,7 +334,6 @@ def test_every_formulation_file_loads_and_runs_one_step(silo4_model, parts, path
     r = ctrl.step(pb)
     assert r.status == "solved" and not r.fallback, (path.name, r.status)
     assert np.all(np.isfinite(r.qj_dot))
-    assert tight_options  # shared helper is importable
 
 
 def test_objective_gradient_matches_finite_differences(silo4_model, parts):

@@ -9,10 +9,16 @@ import pytest
 from hybrid_qp.exceptions import PartitionError
 from hybrid_qp.kinematics import composite
 from hybrid_qp.partition import (
+    BODY_COORDS,
+    BODY_QUANTITIES,
+    END_COMPONENTS,
     PartitionedSystem,
     analyze,
+    body_quantity,
     body_rate_transform,
+    end_quantity,
     euler_rate_matrix,
+    joint_quantity,
     load_partitions,
     parse_partitions,
     partitions_path,
@@ -38,6 +44,30 @@ def test_quantity_names(silo4_model):
     assert names[:6] == ["body.x", "body.y", "body.z", "body.roll", "body.pitch", "body.yaw"]
     assert names[6:12] == [f"leg1.end.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
     assert "leg4.sole" in names and "leg1.wheel" not in names
+
+
+@pytest.mark.parametrize("robot", ["silo4_model", "rover_model"])
+def test_z_slices_and_name_functions_agree_with_quantity_names(robot, request):
+    m = request.getfixturevalue(robot)
+    names = quantity_names(m)
+    legs = [li.limb.name for li in m.legs]
+    joints = ["*." + m.joints[k].name for li in m.legs for k in li.chain
+              if m.joints[k].role == "active"]
+    part = parse_partitions({"modes": {"m": {"actuated": sorted(set(joints)), "desired": [],
+                                             "unknown": [], "known": "rest"}}}, m).get("m")
+    sys = PartitionedSystem.build(m, part, m.q0, np.eye(3))
+    zs = sys.z_slices
+    assert names[zs.body] == list(BODY_QUANTITIES) == [body_quantity(c) for c in BODY_COORDS]
+    for k, leg in enumerate(legs):
+        assert names[zs.end(k)] == [end_quantity(leg, c) for c in END_COMPONENTS]
+        assert names[zs.end_component(k, "wz")] == end_quantity(leg, "wz")
+    chain = [joint_quantity(li.limb.name, m.joints[k].name) for li in m.legs for k in li.chain]
+    assert names[zs.joints] == chain and zs.joints.stop == len(names) == sys.M.shape[1]
+    # joints_of maps joint quantities back to the model's joint vector
+    assert [f"{m.joint_names[j].split('/')[0]}.{m.joints[j].name}"
+            for j in sys.joints_of(part.act)] == [names[i] for i in part.act]
+    assert all(sys.is_joint(i) for i in part.act)
+    assert not any(sys.is_joint(i) for i in range(zs.joints.start))
 
 
 def test_euler_rate_matrix_against_finite_differences():
