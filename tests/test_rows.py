@@ -37,7 +37,7 @@ from hybrid_qp.control.rows import (
     row_kinds,
 )
 from hybrid_qp.control.rows import base as rows_base
-from hybrid_qp.exceptions import FormulationError
+from hybrid_qp.exceptions import FormulationError, HybridQPError
 from hybrid_qp.partition import PartitionedSystem
 
 SWITCHES = ("position_limits", "velocity_limits", "passive_limits", "tip_over", "lambda_min",
@@ -231,7 +231,7 @@ def test_a_row_kind_registered_here_is_stacked_and_holds(silo4_model, parts, fre
     assert r.status == "solved" and not r.fallback
     assert np.sum(r.x_act) <= limit + 1e-9 and abs(r.x_act[0]) <= cap + 1e-9
     assert "actuated_sum" in r.active and any(a.startswith("first_rate:") for a in r.active)
-    assert r.extras["slack_max"] > 1e-6  # the desired motion gave way, not the closure (10)
+    assert r.extras["slack_max"] > 1e-6  # the desired motion gave way (the L1 slack)
 
 
 # ---------------------------------------------------------------- formulations by registry
@@ -244,3 +244,27 @@ def test_formulation_kinds_come_from_the_registry(silo4_model, monkeypatch):
     control_base.register_formulation("pinv_again", PinvController)
     cfg = parse_formulation(data, "f.toml")
     assert isinstance(make_controller(silo4_model, cfg), PinvController)
+
+
+@dataclass(frozen=True)
+class SquaredRow(ConstraintRow):
+    """``X_0^2 <= 1``: not linear, so not a row of a QP."""
+
+    @classmethod
+    def from_options(cls, f: Fields) -> SquaredRow:
+        return cls()
+
+    def numeric(self, ctx: RowContext) -> RowStep:
+        return RowStep(RowLayout(1), {}, ["squared"])
+
+    def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Inequality:
+        return Inequality(X[0] ** 2, ca.SX(1.0))
+
+
+def test_a_row_not_of_its_form_is_refused_when_stacked(silo4_model, parts, fresh_registry):
+    register_row("squared", SquaredRow)
+    ctrl = make_controller(silo4_model, parse_formulation(_with_rows(
+        "qp_equality_only", [{"kind": "squared"}])))
+    pb = random_problem(silo4_model, parts, np.random.default_rng(0), "rolling", "rolling")
+    with pytest.raises(HybridQPError, match="SquaredRow: an inequality is 1 expressions linear"):
+        ctrl.build(pb)

@@ -56,8 +56,16 @@ from hybrid_qp.control.objective import (
     evaluate_objective,
 )
 from hybrid_qp.control.pinv import PinvController, null_space_step
-from hybrid_qp.control.rows import Bounds, ConstraintRow, RowContext, RowLayout, RowStep
+from hybrid_qp.control.rows import (
+    Bounds,
+    ConstraintRow,
+    Inequality,
+    RowContext,
+    RowLayout,
+    RowStep,
+)
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
+from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = ["QPController", "CasadiQPStructure", "BuiltQP", "injected_solution"]
@@ -102,7 +110,18 @@ class CasadiQPStructure:
     def build(cls, n_X: int, n_eq: int, n_des: int, n_a: int, slack: bool, weight: float,
               rho: float, eps: float, free_bound: float,
               rows: Sequence[tuple[ConstraintRow, RowLayout]]) -> CasadiQPStructure:
-        """Stack the cost, the equality rows (10) and ``rows`` (each with its layout)."""
+        """Stack the cost, the equality rows (10) and ``rows`` (each with its layout).
+
+        Args:
+            n_X, n_eq, n_des, n_a: Sizes of X, of (10), of Y_des and of X_act.
+            slack: Slack the desired quantities (``n_des`` of ``s+`` and ``s-``).
+            weight, rho, eps, free_bound: The QP options (module docstring).
+            rows: The formulation's rows with their layouts at this step, in listed order.
+
+        Raises:
+            HybridQPError: A row's expressions are not of its form (an inequality not linear
+                in X, a bound or right-hand side that depends on X, sizes that disagree).
+        """
         t0 = time.perf_counter()
         n_s = n_des if slack else 0
         n_w = n_X + 2 * n_s
@@ -118,13 +137,18 @@ class CasadiQPStructure:
             f = f + rho * (ca.sum1(sp) + ca.sum1(sm)) + 0.5 * eps * (ca.sumsqr(sp) + ca.sumsqr(sm))
             g_eq = g_eq - B1 @ (sp - sm)
         params = [ca.vec(A), ca.vec(B1), X0]
+        forms: list[Inequality | Bounds] = []
+        for k, (row, layout) in enumerate(rows):
+            if layout.inactive:
+                continue
+            p = {name: ca.SX.sym(f"row{k}_{name}", *shape) for name, shape in layout.params}
+            params += [ca.vec(x) for x in p.values()]
+            forms.append(_checked(row, layout, row.symbolic(X, p, layout), w))
         g, h = [g_eq], []
         lo: list[ca.SX] = [ca.SX(-free_bound)] * n_X + [ca.SX(0.0)] * (2 * n_s)
         hi: list[ca.SX] = [ca.SX(free_bound)] * n_w
         lo[:n_a] = [ca.SX(-np.inf)] * n_a
         hi[:n_a] = [ca.SX(np.inf)] * n_a
-        forms = [row.symbolic(X, cls._symbols(k, layout, params), layout)
-                 for k, (row, layout) in enumerate(rows) if not layout.inactive]
         for form in forms:  # a column a bound row names starts unbounded
             if isinstance(form, Bounds):
                 for col in form.columns:
@@ -148,13 +172,6 @@ class CasadiQPStructure:
         n_ineq = sum(int(x.shape[0]) for x in h)
         return cls(n_X, n_eq, n_ineq, n_s, slack, is_bounds, fn, time.perf_counter() - t0)
 
-    @staticmethod
-    def _symbols(k: int, layout: RowLayout, params: list[ca.SX]) -> dict[str, ca.SX]:
-        """Parameter symbols of row ``k``, appended (vectorised) to ``params``."""
-        p = {name: ca.SX.sym(f"row{k}_{name}", *shape) for name, shape in layout.params}
-        params += [ca.vec(x) for x in p.values()]
-        return p
-
     def pack(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray,
              steps: Sequence[RowStep]) -> np.ndarray:
         """The packed parameter vector (column-major, as ``casadi.vec``)."""
@@ -172,6 +189,22 @@ class CasadiQPStructure:
         H, c, C, h, lb, ub = self._out
         return (H.reshape(self._shapes[0], order="F").copy(), c.copy(),
                 C.reshape(self._shapes[1], order="F").copy(), h.copy(), lb.copy(), ub.copy())
+
+
+def _checked(row: ConstraintRow, layout: RowLayout, form: Inequality | Bounds, w: ca.SX
+             ) -> Inequality | Bounds:
+    """``form`` after checking it is what its type says (see CasadiQPStructure.build)."""
+    name = type(row).__name__
+    if isinstance(form, Bounds):
+        sizes = {len(form.columns), form.lower.numel(), form.upper.numel()}
+        if sizes != {layout.size} or ca.depends_on(ca.vertcat(form.lower, form.upper), w):
+            raise HybridQPError(f"row {name}: bounds must be {layout.size} values of the "
+                                "parameters only, one per column")
+    elif (form.expr.numel() != layout.size or form.upper.numel() != layout.size
+          or not ca.is_linear(form.expr, w) or ca.depends_on(form.upper, w)):
+        raise HybridQPError(f"row {name}: an inequality is {layout.size} expressions linear "
+                            "in X with a right-hand side of the parameters only")
+    return form
 
 
 @dataclass

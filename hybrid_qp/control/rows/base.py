@@ -27,6 +27,8 @@ from the same row definitions.
   ``joint_position``: a joint beyond its position limit moves back at its velocity limit).
 
 Parameters are 2-D (vectors are ``(n, 1)``) and packed column-major, as ``casadi.vec``.
+The QP checks each row's expressions once, when it stacks them: an inequality must be linear
+in ``X``, and right-hand sides and bounds must depend on the parameters only.
 """
 
 from __future__ import annotations

@@ -23,33 +23,24 @@ import casadi as ca
 import numpy as np
 
 from hybrid_qp.config import Fields
-from hybrid_qp.control.rows.base import (
-    Bounds,
-    ConstraintRow,
-    RowContext,
-    RowLayout,
-    RowStep,
-    register_row,
-)
-from hybrid_qp.control.rows.joint_set import JOINT_SETS, joint_columns
+from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
+from hybrid_qp.control.rows.joint_set import JointSetRow
 
 __all__ = ["JointPositionRow"]
 
 
 @dataclass(frozen=True)
-class JointPositionRow(ConstraintRow):
+class JointPositionRow(JointSetRow):
     """Bounds on ``X[columns]`` that keep ``q + dt X`` within the (margin-shrunk) limits."""
 
-    joints: str = "actuated"
     margin: float = 0.0
 
     @classmethod
     def from_options(cls, f: Fields) -> JointPositionRow:
-        return cls(joints=f.str("joints", "actuated", choices=JOINT_SETS),
-                   margin=f.float("margin", 0.0, min=0.0))
+        return cls(joints=cls.joints_option(f), margin=f.float("margin", 0.0, min=0.0))
 
     def numeric(self, ctx: RowContext) -> RowStep:
-        cols, joints = joint_columns(ctx, self.joints)
+        cols, joints = self.columns(ctx)
         n = len(cols)
         m = ctx.model
         layout = RowLayout(n, (("q", (n, 1)), ("lower", (n, 1)), ("upper", (n, 1)),

@@ -1,4 +1,4 @@
-"""The joint variables a joint row bounds.
+"""The joint variables a joint row bounds, and the base of the rows over such a set.
 
 ``X = (X_act, X_unk)``. ``"actuated"``: every actuated rate (all are joint rates);
 ``"passive"``: the unknown rates of passive chain joints (their limits still hold on the
@@ -7,9 +7,12 @@ robot, so a formulation may keep them in range too).
 
 from __future__ import annotations
 
-from hybrid_qp.control.rows.base import RowContext
+from dataclasses import dataclass
 
-__all__ = ["JOINT_SETS", "joint_columns"]
+from hybrid_qp.config import Fields
+from hybrid_qp.control.rows.base import ConstraintRow, RowContext
+
+__all__ = ["JOINT_SETS", "JointSetRow", "joint_columns"]
 
 JOINT_SETS = ("actuated", "passive")
 
@@ -29,3 +32,19 @@ def joint_columns(ctx: RowContext, which: str) -> tuple[list[int], list[int]]:
                 cols.append(part.n_a + k)
                 joints.append(j)
     return cols, joints
+
+
+@dataclass(frozen=True)
+class JointSetRow(ConstraintRow):
+    """A bound row over one joint set (option ``joints``, one of :data:`JOINT_SETS`)."""
+
+    joints: str = "actuated"
+
+    @staticmethod
+    def joints_option(f: Fields) -> str:
+        """The ``joints`` option of a ``[[qp.rows]]`` table."""
+        return f.str("joints", "actuated", choices=JOINT_SETS)
+
+    def columns(self, ctx: RowContext) -> tuple[list[int], list[int]]:
+        """``(columns into X, model joint indices)`` of this row's joints at this step."""
+        return joint_columns(ctx, self.joints)

@@ -12,31 +12,22 @@ from dataclasses import dataclass
 import casadi as ca
 
 from hybrid_qp.config import Fields
-from hybrid_qp.control.rows.base import (
-    Bounds,
-    ConstraintRow,
-    RowContext,
-    RowLayout,
-    RowStep,
-    register_row,
-)
-from hybrid_qp.control.rows.joint_set import JOINT_SETS, joint_columns
+from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
+from hybrid_qp.control.rows.joint_set import JointSetRow
 
 __all__ = ["JointVelocityRow"]
 
 
 @dataclass(frozen=True)
-class JointVelocityRow(ConstraintRow):
+class JointVelocityRow(JointSetRow):
     """Bounds ``-v <= X[columns] <= v``."""
-
-    joints: str = "actuated"
 
     @classmethod
     def from_options(cls, f: Fields) -> JointVelocityRow:
-        return cls(joints=f.str("joints", "actuated", choices=JOINT_SETS))
+        return cls(joints=cls.joints_option(f))
 
     def numeric(self, ctx: RowContext) -> RowStep:
-        cols, joints = joint_columns(ctx, self.joints)
+        cols, joints = self.columns(ctx)
         n = len(cols)
         layout = RowLayout(n, (("v", (n, 1)),), tuple(cols))
         return RowStep(layout, {"v": ctx.model.velocity[joints]},
