@@ -2,8 +2,9 @@
 
 Built-in kinds: ``joint_velocity``, ``joint_position`` (bounds on joint rates) and
 ``tip_over`` (inequality rows). A new kind is one module here (or anywhere) defining a
-:class:`ConstraintRow` and calling :func:`register_row`; a formulation file lists it in
-``[[qp.rows]]``.
+:class:`ConstraintRow` (:class:`JointSetRow` for a bound row over a joint set) and calling
+:func:`register_row`; a formulation file lists it in ``[[qp.rows]]``. Importing this
+package registers the built-in kinds.
 """
 
 from __future__ import annotations
@@ -21,14 +22,17 @@ from hybrid_qp.control.rows.base import (
     row_kinds,
 )
 from hybrid_qp.control.rows.joint_position import JointPositionRow
+from hybrid_qp.control.rows.joint_set import JOINT_SETS, JointSetRow
 from hybrid_qp.control.rows.joint_velocity import JointVelocityRow
 from hybrid_qp.control.rows.tip_over import TipOverRow
 
 __all__ = [
+    "JOINT_SETS",
     "Bounds",
     "ConstraintRow",
     "Inequality",
     "JointPositionRow",
+    "JointSetRow",
     "JointVelocityRow",
     "RowContext",
     "RowLayout",
