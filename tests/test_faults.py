@@ -11,6 +11,7 @@ import pytest
 from control_problems import random_problem, silo4_partitions
 
 from hybrid_qp.control import load_formulation, make_controller, status_ok
+from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.report.rundir import load_run
 from hybrid_qp.sim.faults import SolverFault, inject_solver_faults
 from hybrid_qp.sim.runner import Simulation, run
@@ -159,3 +160,8 @@ def test_shipped_fault_scenarios_load_and_name_their_fault():
         sc = load_scenario(f)
         # every one injects something: a fault, or a terrain map that differs from the truth
         assert sc.faults != FaultConfig() or sc.terrain.planned is not sc.terrain.true, f.name
+
+
+def test_an_unknown_fault_kind_is_refused():
+    with pytest.raises(HybridQPError, match="unknown solver fault kind 'hang'"):
+        SolverFault(0.5, "hang", np.random.default_rng(0))

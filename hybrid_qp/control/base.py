@@ -36,6 +36,19 @@ import numpy as np
 
 from hybrid_qp.partition import PartitionedSystem
 
+__all__ = [
+    "FAULT_KINDS",
+    "OK_STATUSES",
+    "ControlProblem",
+    "StepResult",
+    "Controller",
+    "SolverFaultHook",
+    "status_ok",
+    "register_formulation",
+    "formulation_names",
+    "formulation_factory",
+]
+
 #: Statuses counted as a successful solve besides those starting with "solved".
 OK_STATUSES: frozenset[str] = frozenset({"ok", "optimal", "success", "succeeded"})
 
@@ -50,19 +63,6 @@ def status_ok(status: str) -> bool:
     """True when a step's (or a backend's) status counts as a success (module docstring)."""
     s = status.strip().lower()
     return s.startswith("solved") or s in OK_STATUSES
-
-__all__ = [
-    "FAULT_KINDS",
-    "OK_STATUSES",
-    "ControlProblem",
-    "StepResult",
-    "Controller",
-    "SolverFaultHook",
-    "status_ok",
-    "register_formulation",
-    "formulation_names",
-    "formulation_factory",
-]
 
 
 @dataclass

@@ -220,11 +220,10 @@ class BuiltQP:
 
 
 def injected_solution(kind: str, n: int, solver: str) -> QPSolution:
-    """What a backend returns under an injected fault (:data:`~hybrid_qp.control.base.FAULT_KINDS`):
-    ``nan``: "found" with a NaN solution; ``fail``/``max_iter``: not found."""
-    status = {"nan": "injected:nan", "max_iter": "injected:max_iter"}.get(kind, "injected:fail")
-    return QPSolution(x=np.full(n, np.nan), found=kind == "nan", status=status, solver=solver,
-                      iterations=None, solve_time=0.0, build_time=0.0,
+    """What a backend returns under an injected fault of ``kind`` (``FAULT_KINDS``), status
+    ``injected:<kind>``: for ``nan`` "found" with a NaN solution, otherwise not found."""
+    return QPSolution(x=np.full(n, np.nan), found=kind == "nan", status=f"injected:{kind}",
+                      solver=solver, iterations=None, solve_time=0.0, build_time=0.0,
                       primal_residual=float("nan"))
 
 

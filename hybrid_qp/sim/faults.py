@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_qp.control.base import Controller
+from hybrid_qp.control.base import FAULT_KINDS, Controller
+from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.sim.scenario import FaultConfig
 
 __all__ = ["SolverFault", "inject_solver_faults"]
@@ -44,6 +45,11 @@ class SolverFault:
     kind: str
     rng: np.random.Generator
     injected: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise HybridQPError(f"unknown solver fault kind {self.kind!r}; expected one of: "
+                                + ", ".join(FAULT_KINDS))
 
     def __call__(self) -> str | None:
         if self.rng.random() >= self.rate:
