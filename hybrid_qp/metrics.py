@@ -26,7 +26,8 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
 * **Tip-over.** A row with ``margin = min_i lambda_i < 0``; an event is a maximal run of
   such rows.
 * **Solver status.** A step is OK when its status starts with ``"solved"`` (OSQP,
-  proxsuite, CasADi: ``solved``, ``solved_inaccurate``) or equals one of :data:`OK_STATUSES`
+  proxsuite, CasADi: ``solved``, ``solved_inaccurate``) or equals one of
+  :data:`hybrid_qp.control.base.OK_STATUSES` (:func:`~hybrid_qp.control.base.status_ok`)
   (case-insensitive); anything else (``primal_infeasible``, ``max_iter_reached``, ``error``,
   an empty status...) is a failure. Steps that used a fallback command are counted apart
   (``fallback_steps``, and ``fallback_counts`` per fallback name).
@@ -50,24 +51,21 @@ from typing import Any
 import numpy as np
 
 from hybrid_qp.atomic import write_json_atomic
+from hybrid_qp.control.base import status_ok
 from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.rundir import METRICS_JSON, RunData, load_run
 from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 
 __all__ = [
     "Cycle",
-    "OK_STATUSES",
     "compute_metrics",
     "write_metrics",
     "walking_periods",
     "walking_cycles",
     "leg_circle_radius",
     "path_errors",
-    "solver_ok",
 ]
 
-#: Statuses counted as a successful solve besides those starting with "solved".
-OK_STATUSES: frozenset[str] = frozenset({"ok", "optimal", "success", "succeeded"})
 
 
 @dataclass(frozen=True)
@@ -91,12 +89,6 @@ class Cycle:
     def duration(self) -> float:
         """``end - start`` [s]."""
         return self.end - self.start
-
-
-def solver_ok(status: str) -> bool:
-    """True when a step's solver status counts as a success (see the module docstring)."""
-    s = status.strip().lower()
-    return s.startswith("solved") or s in OK_STATUSES
 
 
 def _segments(values: np.ndarray, i0: int = 0, i1: int | None = None
@@ -356,7 +348,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
     m["max_cycle_s"] = float(np.max(cyc)) if cyc else None
 
     # -- solver
-    ok = np.array([solver_ok(s) for s in run.status], dtype=bool)
+    ok = np.array([status_ok(s) for s in run.status], dtype=bool)
     m["solver_failures"] = int(T - ok.sum())
     m["solver_failure_rate"] = float((T - ok.sum()) / T) if T else None
     m["fallback_steps"] = int(run.fallback.sum())

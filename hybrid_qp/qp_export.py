@@ -16,13 +16,13 @@ anyone can benchmark QP solvers on hybrid_qp's real problems::
                                    objective (1/2 x'Px + q'x of the recorded x, or null)
     OUT/run/                       the run directory of the same run (sim/runner.py)
 
-Recording does not modify the controller: the backend object ``controller.solver`` (the
-outermost one, so above an injected-fault wrapper: what is recorded is what the
-controller received) is replaced by a :class:`RecordingSolver` that delegates every call,
-and ``Simulation.controller`` by a thin proxy that notes the step's time, mode and phase
-before delegating ``step``. A step whose QP is not solved (none: the pinv fallback of a
-failed solve calls no backend) is simply not in the set; a failed solve is (``found``
-False, ``x`` NaN), which is also a useful test case.
+Recording does not modify the controller: the backend object ``controller.solver`` is
+replaced by a :class:`RecordingSolver` that delegates every call, and
+``Simulation.controller`` by a thin proxy that notes the step's time, mode and phase before
+delegating ``step``. A step whose QP reaches no backend is not in the set: the pinv
+fallback calls none, and a scenario's injected solver fault (``[faults.solver]``, through
+the controller's fault hook) replaces the backend call. A failed backend solve is in the
+set (``found`` False, ``x`` NaN), which is also a useful test case.
 """
 
 from __future__ import annotations

@@ -31,10 +31,10 @@ from run_fixtures import (
 )
 
 from hybrid_qp.atomic import jsonable, write_json_atomic
+from hybrid_qp.control.base import status_ok
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import (
     compute_metrics,
-    solver_ok,
     walking_cycles,
     write_metrics,
 )
@@ -338,11 +338,11 @@ def test_stability_solver_and_limit_metrics(metrics: dict) -> None:
     assert metrics["max_eq_residual"] == pytest.approx(1e-10)
 
 
-def test_solver_ok() -> None:
+def test_status_ok() -> None:
     for s in ("solved", "Solved_Inaccurate", "ok", " OK "):
-        assert solver_ok(s)
+        assert status_ok(s)
     for s in ("", "primal_infeasible", "max_iter_reached", "error", "unsolved"):
-        assert not solver_ok(s)
+        assert not status_ok(s)
 
 
 def test_tip_over_and_independent_limit_check(tmp_path: Path) -> None:
