@@ -39,3 +39,13 @@ def test_shipped_scenarios_crawl_in_the_papers_order(name):
     sc = load_scenario(name)
     assert sc.robot == "silo4"
     assert sc.gait.order == ("leg1", "leg4", "leg2", "leg3")
+
+
+def test_wheel_slip_must_be_a_fraction_below_one() -> None:
+    """The loader rejects what the plant would reject later (a wheel that never rolls)."""
+    base = {"name": "x", "duration": 1.0, "dt": 0.01}
+    with pytest.raises(ScenarioError) as ei:
+        parse_scenario({**base, "faults": {"wheel_slip": 1.0}}, "x.toml")
+    assert ei.value.field == "faults.wheel_slip" and ei.value.value == 1.0
+    sc = parse_scenario({**base, "faults": {"wheel_slip": 0.5}}, "x.toml")
+    assert sc.faults.wheel_slip == 0.5

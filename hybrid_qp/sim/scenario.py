@@ -8,7 +8,8 @@ Layout (``benchmarks/scenarios/*.toml``)::
     dt = 0.01                 # control period [s]
     initial_mode = "rolling"
     [path]       kind = "circle", radius, period, center, direction, start_angle  (sim/path.py)
-    [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid", map_error  (sim/terrain.py)
+    [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid" (registered kinds:
+                 sim/terrain/config.py), map_error
     [gait]       cycle [s], shift_fraction, com_shift, swing_height [m], order,
                  lift_margin, max_wait [s], wait_boost (stability-gated lift-off);
                  order defaults to the robot file's gait_order (robot/description.py)
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_qp.config import Fields, read_toml, resolve_named_file
+from hybrid_qp.control.base import FAULT_KINDS
 from hybrid_qp.exceptions import HybridQPError, ScenarioError
 from hybrid_qp.robot.description import load_description, read_gait_order
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
@@ -140,9 +142,12 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
         stuck_start=stuck.float("start", 0.0, min=0.0) if stuck else 0.0,
         stuck_end=stuck.float("end", 0.0, min=0.0) if stuck else 0.0,
         solver_rate=solver.float("rate", 0.0, min=0.0, max=1.0) if solver else 0.0,
-        solver_kind=solver.str("kind", "fail", choices=("fail", "nan", "max_iter"))
+        solver_kind=solver.str("kind", "fail", choices=FAULT_KINDS)
         if solver else "fail",
         seed=fl.int("seed", 0, min=0))
+    if faults.wheel_slip >= 1.0:  # the plant needs a fraction in [0, 1)
+        raise fl.fail("wheel_slip", f"must be < 1 (a fraction in [0, 1)), got "
+                      f"{faults.wheel_slip!r}", faults.wheel_slip)
     if stuck:
         stuck.check_unknown(["joint", "start", "end"])
         if faults.stuck_end < faults.stuck_start:

@@ -1,34 +1,9 @@
-"""The run directory, its one owner: the columns (declared once), writing and reading.
+"""Reading a run directory: :func:`load_run` -> :class:`RunData`, :func:`read_run_info`.
 
-A run directory holds::
-
-    RUN_DIR/
-      run.json          scenario, formulation, robot, dt, duration, status, path, ... (JSON)
-      timeseries.csv    one row per control step, header line first
-      metrics.json      written by the caller after the run (:mod:`hybrid_qp.metrics`)
-
-:class:`RunWriter` builds it in ``<out>.partial/`` and renames it to ``<out>/`` when the run
-ends, so a finished directory is always complete; an interrupted run leaves
-``<out>.partial/`` with a readable time series (flushed about every second) and ``run.json``
-saying ``interrupted``.
-
-**Columns.** :data:`COLUMNS` declares every column once, in file order, with its kind,
-format, unit and meaning; ``python -m hybrid_qp.rundir`` prints them as a table. Per-joint
-columns (``q:{joint}``) repeat for every joint of ``KinematicsModel.joint_names``; a run of
-consecutive per-leg columns (``contact:{leg}`` ... ``des_y:{leg}``) repeats, as one block,
-for every leg. A new column is one :class:`Column` line plus the :class:`StepRecord` field
-it reads; :func:`load_run` parses it by its kind into :attr:`RunData.extra` unless
-:class:`RunData` names it.
-
-**Rows.** Row ``k`` is one control step: ``t[k]`` is the **end** of its control interval
-``(t[k] - dt, t[k]]``, the state columns are the state reached at ``t[k]``, and ``mode``,
-``phase``, ``status``, timing... describe the step taken over that interval (the runner's
-first row is ``t = dt``; the initial state at ``t = 0`` is not logged). Time spent in a mode
-is the sum of its rows' interval lengths. A run that was killed may end in a half-written
-line: :func:`load_run` drops an incomplete **last** line and records it in
-:attr:`RunData.truncated`; any other malformed line is an error.
-
-Units are SI and radians.
+A run that was killed may end in a half-written line: :func:`load_run` drops an incomplete
+**last** line and records it in :attr:`RunData.truncated`; any other malformed line is an
+error naming the file, the line and the column. Columns are parsed by their declared kind
+(:data:`~hybrid_qp.rundir.columns.COLUMNS`).
 """
 
 from __future__ import annotations
@@ -37,285 +12,23 @@ import csv
 import io
 import json
 import math
-import os
-import shutil
-import time
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
-from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.config import read_text
 from hybrid_qp.exceptions import ConfigError
+from hybrid_qp.rundir.columns import COLUMNS, Column
+from hybrid_qp.rundir.files import RUN_JSON, TIMESERIES_CSV
 
-__all__ = [
-    "Column",
-    "COLUMNS",
-    "RunHeader",
-    "StepRecord",
-    "RunWriter",
-    "RunData",
-    "load_run",
-    "read_run_info",
-    "describe_columns",
-    "RUN_JSON",
-    "TIMESERIES_CSV",
-    "METRICS_JSON",
-    "PARTIAL_SUFFIX",
-]
-
-RUN_JSON = "run.json"
-TIMESERIES_CSV = "timeseries.csv"
-METRICS_JSON = "metrics.json"
-PARTIAL_SUFFIX = ".partial"
-FLUSH_PERIOD = 1.0  # [s] of wall time between flushes of the time series
-
-
-@dataclass(frozen=True)
-class Column:
-    """One ``timeseries.csv`` column.
-
-    Attributes:
-        name: CSV name; ``{joint}`` / ``{leg}`` in per-joint / per-leg columns.
-        field: The :class:`StepRecord` attribute it is written from.
-        kind: ``"float"``, ``"int"``, ``"bool"`` (written 1/0) or ``"str"``.
-        unit: SI unit, ``"rad"``, ``"-"`` or ``""`` for text.
-        doc: Meaning.
-        fmt: Format spec of a float (e.g. ``".6f"``).
-        index: Component of a vector field (``base[0]``), or None.
-        per: ``""``, ``"joint"`` (field indexed by joint) or ``"leg"`` (indexed by leg).
-        required: :func:`load_run` rejects a time series without it.
-    """
-
-    name: str
-    field: str
-    kind: str
-    unit: str
-    doc: str
-    fmt: str = ""
-    index: int | None = None
-    per: str = ""
-    required: bool = False
-
-
-#: Every column, in file order (the one declaration of the format).
-COLUMNS: tuple[Column, ...] = (
-    Column("t", "t", "float", "s", "end of the row's control interval", ".4f", required=True),
-    Column("mode", "mode", "str", "", "rolling | walking", required=True),
-    Column("phase", "phase", "int", "", "-1 rolling; swing leg index 0..L-1; L all feet down",
-           required=True),
-    Column("base_x", "base", "float", "m", "body origin in the world", ".6f", 0, required=True),
-    Column("base_y", "base", "float", "m", "body origin in the world", ".6f", 1, required=True),
-    Column("base_z", "base", "float", "m", "body origin in the world", ".6f", 2, required=True),
-    Column("roll", "rpy", "float", "rad", "body roll (Rz(yaw) Ry(pitch) Rx(roll))", ".6f", 0,
-           required=True),
-    Column("pitch", "rpy", "float", "rad", "body pitch", ".6f", 1, required=True),
-    Column("yaw", "rpy", "float", "rad", "body yaw", ".6f", 2, required=True),
-    Column("q:{joint}", "q", "float", "rad or m", "joint position (model.joint_names order)",
-           ".6f", per="joint"),
-    Column("contact:{leg}", "contact", "bool", "", "leg-end in stance", per="leg",
-           required=True),
-    Column("end_x:{leg}", "end", "float", "m", "world leg-end position", ".6f", 0, per="leg",
-           required=True),
-    Column("end_y:{leg}", "end", "float", "m", "world leg-end position", ".6f", 1, per="leg",
-           required=True),
-    Column("end_z:{leg}", "end", "float", "m", "world leg-end position", ".6f", 2, per="leg",
-           required=True),
-    Column("des_x:{leg}", "des", "float", "m", "desired point on the leg's circle", ".6f", 0,
-           per="leg"),
-    Column("des_y:{leg}", "des", "float", "m", "desired point on the leg's circle", ".6f", 1,
-           per="leg"),
-    Column("margin", "margin", "float", "-", "min lambda_i of the stance legs (14)", ".6f"),
-    Column("Lambda_to", "Lambda_to", "float", "-", "1 - prod lambda_i (16)", ".6f"),
-    Column("force_angle", "force_angle", "float", "N rad",
-           "min beta_i, force-angle measure (Papadopoulos & Rey)", ".4f"),
-    Column("status", "status", "str", "", "solver status of the step"),
-    Column("solver", "solver", "str", "", "solver that produced the command"),
-    Column("fallback", "fallback", "str", "", "name of the fallback used, empty if none"),
-    Column("step_time", "step_time", "float", "s", "wall time of the control step", ".6e"),
-    Column("solve_time", "solve_time", "float", "s", "wall time of the solve", ".6e"),
-    Column("eq_residual", "eq_residual", "float", "-", "residual of the equality rows (10)",
-           ".3e"),
-    Column("contact_residual", "contact_residual", "float", "m", "plant contact closure residual",
-           ".3e"),
-    Column("height_error", "height_error", "float", "m",
-           "max |contact z - h| of the carrying contacts", ".3e"),
-    Column("max_gap", "max_gap", "float", "m", "largest lift of a stance wheel", ".3e"),
-    Column("plant_converged", "plant_converged", "bool", "", "plant contact solve converged"),
-    Column("limit_violations", "limit_violations", "int", "", "joints beyond a limit this step"),
-    Column("limit_worst", "limit_worst", "float", "rad", "worst limit excess this step", ".3e"),
-)
+__all__ = ["RunData", "load_run", "read_run_info"]
 
 _TRUE = {"1", "1.0", "true", "True", "TRUE", "yes"}
 _FALSE = {"0", "0.0", "false", "False", "FALSE", "no", ""}
 
 
-@dataclass(frozen=True)
-class RunHeader:
-    """What the per-joint and per-leg columns expand over."""
-
-    joints: tuple[str, ...]
-    legs: tuple[str, ...]
-
-    def expand(self) -> list[tuple[Column, str, int | None]]:
-        """``(column, csv name, joint or leg index)`` in file order."""
-        out: list[tuple[Column, str, int | None]] = []
-        k = 0
-        while k < len(COLUMNS):
-            c = COLUMNS[k]
-            if c.per == "joint":
-                out += [(c, c.name.format(joint=j), i) for i, j in enumerate(self.joints)]
-                k += 1
-            elif c.per == "leg":
-                block = []
-                while k < len(COLUMNS) and COLUMNS[k].per == "leg":
-                    block.append(COLUMNS[k])
-                    k += 1
-                out += [(b, b.name.format(leg=lg), i) for i, lg in enumerate(self.legs)
-                        for b in block]
-            else:
-                out.append((c, c.name, None))
-                k += 1
-        return out
-
-    def names(self) -> list[str]:
-        """The header line."""
-        return [name for _, name, _ in self.expand()]
-
-
-@dataclass
-class StepRecord:
-    """One row: the state reached at ``t`` and the step taken over ``(t - dt, t]``.
-
-    Shapes: ``n`` joints, ``L`` legs. Units as in :data:`COLUMNS`.
-    """
-
-    t: float
-    mode: str
-    phase: int
-    base: Sequence[float]                # (3,) [m]
-    rpy: Sequence[float]                 # (3,) [rad]
-    q: Sequence[float]                   # (n,)
-    contact: Sequence[bool]              # (L,)
-    end: Sequence[Sequence[float]]       # (L, 3) [m]
-    des: Sequence[Sequence[float]]       # (L, 2) [m]
-    margin: float
-    Lambda_to: float
-    force_angle: float
-    status: str
-    solver: str
-    fallback: str
-    step_time: float
-    solve_time: float
-    eq_residual: float
-    contact_residual: float
-    height_error: float
-    max_gap: float
-    plant_converged: bool
-    limit_violations: int
-    limit_worst: float
-
-
-def _cell(c: Column, i: int | None, precise: bool) -> Callable[[StepRecord], str]:
-    """A function that renders column ``c`` (joint/leg index ``i``) of a record as text."""
-    if c.per:
-        if c.index is None:
-            def get(r: StepRecord) -> Any:
-                return getattr(r, c.field)[i]
-        else:
-            def get(r: StepRecord) -> Any:
-                return getattr(r, c.field)[i][c.index]
-    elif c.index is not None:
-        def get(r: StepRecord) -> Any:
-            return getattr(r, c.field)[c.index]
-    else:
-        def get(r: StepRecord) -> Any:
-            return getattr(r, c.field)
-    if c.kind == "float":
-        spec = ".17g" if precise else c.fmt
-        return lambda r: format(float(get(r)), spec)
-    if c.kind in ("int", "bool"):
-        return lambda r: str(int(get(r)))
-    return lambda r: str(get(r) or "")
-
-
-class RunWriter:
-    """Writes one run directory: ``run.json`` as it changes, the time series row by row.
-
-    Built in ``<out_dir>.partial`` and renamed to ``out_dir`` by :meth:`close`;
-    :meth:`abort` leaves the partial directory (with its status) in place. Use as a context
-    manager or call :meth:`close` / :meth:`abort` yourself.
-
-    Args:
-        out_dir: The final run directory.
-        header: Joints and legs the columns expand over.
-        info: The first ``run.json`` (its ``status`` is usually ``"running"``).
-        precise: Write floats in round-trip precision (17 significant digits) instead of
-            the columns' formats, for exact replays (and tests of closed forms).
-    """
-
-    def __init__(self, out_dir: str | Path, header: RunHeader, info: dict[str, Any], *,
-                 precise: bool = False) -> None:
-        self.out_dir = Path(out_dir)
-        self.partial_dir = self.out_dir.with_name(self.out_dir.name + PARTIAL_SUFFIX)
-        if self.partial_dir.exists():
-            shutil.rmtree(self.partial_dir)
-        self.partial_dir.mkdir(parents=True)
-        self.header = header
-        cols = header.expand()
-        self._cells = [_cell(c, i, precise) for c, _, i in cols]
-        self.write_info(info)
-        self._fh: IO[str] | None = open(self.partial_dir / TIMESERIES_CSV, "w", newline="")
-        self._csv = csv.writer(self._fh)
-        self._csv.writerow([name for _, name, _ in cols])
-        self._last_flush = time.perf_counter()
-        self.rows = 0
-
-    def write_info(self, info: dict[str, Any]) -> None:
-        """Replace ``run.json`` (atomically)."""
-        write_json_atomic(self.partial_dir / RUN_JSON, info)
-
-    def append(self, record: StepRecord) -> None:
-        """Write one row; the file is flushed about every :data:`FLUSH_PERIOD` seconds."""
-        assert self._fh is not None, "append after close"
-        self._csv.writerow([cell(record) for cell in self._cells])
-        self.rows += 1
-        now = time.perf_counter()
-        if now - self._last_flush > FLUSH_PERIOD:
-            self._fh.flush()
-            self._last_flush = now
-
-    def _close_csv(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
-
-    def abort(self, info: dict[str, Any]) -> Path:
-        """Close the time series, write ``info`` (e.g. status ``interrupted``), keep partial."""
-        self._close_csv()
-        self.write_info(info)
-        return self.partial_dir
-
-    def close(self, info: dict[str, Any]) -> Path:
-        """Close the time series, write the final ``info`` and publish the directory."""
-        self._close_csv()
-        self.write_info(info)
-        if self.out_dir.exists():
-            shutil.rmtree(self.out_dir)
-        os.replace(self.partial_dir, self.out_dir)
-        return self.out_dir
-
-    def __enter__(self) -> RunWriter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._close_csv()
-
-
-# --------------------------------------------------------------------------- reading
 @dataclass
 class RunData:
     """A loaded run: ``run.json`` plus the time series as arrays (``T`` rows, ``L`` legs).
@@ -666,14 +379,3 @@ def load_run(run_dir: str | Path) -> RunData:
         fallback=np.array([s not in _FALSE for s in fallback_text], dtype=bool),
         fallback_name=np.array([("" if s in _FALSE else s) for s in fallback_text], dtype=str),
         **vectors, **scalars)
-
-
-def describe_columns() -> str:
-    """The column declaration as a Markdown table (``python -m hybrid_qp.rundir``)."""
-    lines = ["| column | kind | unit | meaning |", "|---|---|---|---|"]
-    lines += [f"| `{c.name}` | {c.kind} | {c.unit} | {c.doc} |" for c in COLUMNS]
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    print(describe_columns())

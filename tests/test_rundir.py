@@ -1,0 +1,83 @@
+"""The run directory: the one column declaration, the writer and the reader agree."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybrid_qp.rundir import (
+    COLUMNS,
+    PARTIAL_SUFFIX,
+    RunHeader,
+    RunWriter,
+    StepRecord,
+    describe_columns,
+    load_run,
+)
+
+HEADER = RunHeader(joints=("a/j1", "a/j2"), legs=("left", "right"))
+
+
+def record(k: int) -> StepRecord:
+    rng = np.random.default_rng(k)
+    return StepRecord(
+        t=0.01 * (k + 1), mode="walking" if k % 2 else "rolling", phase=k % 3 - 1,
+        base=rng.normal(size=3), rpy=rng.normal(size=3) * 0.1, q=rng.normal(size=2),
+        contact=(True, k % 2 == 0), end=rng.normal(size=(2, 3)), des=rng.normal(size=(2, 2)),
+        margin=0.1 + k, Lambda_to=0.5, force_angle=1.25, status="solved", solver="s, with comma",
+        fallback="" if k % 2 else "pinv", step_time=1e-3, solve_time=5e-4, eq_residual=1e-12,
+        contact_residual=2e-9, height_error=3e-6, max_gap=0.0, plant_converged=k != 1,
+        limit_violations=k, limit_worst=1e-3 * k)
+
+
+def test_header_expands_per_joint_and_per_leg_blocks() -> None:
+    names = HEADER.names()
+    assert names[:9] == ["t", "mode", "phase", "base_x", "base_y", "base_z", "roll", "pitch",
+                         "yaw"]
+    assert names[9:11] == ["q:a/j1", "q:a/j2"]
+    leg_block = [c.name for c in COLUMNS if c.per == "leg"]
+    assert names[11:11 + 2 * len(leg_block)] == (
+        [n.format(leg="left") for n in leg_block] + [n.format(leg="right") for n in leg_block])
+    assert names[-1] == "limit_worst" and len(names) == len(set(names))
+    assert describe_columns().count("\n") == len(COLUMNS) + 1
+
+
+@pytest.mark.parametrize("precise", [False, True])
+def test_written_rows_read_back(tmp_path: Path, precise: bool) -> None:
+    out = tmp_path / "run"
+    info = {"legs": list(HEADER.legs), "dt": 0.01, "status": "running"}
+    w = RunWriter(out, HEADER, info, precise=precise)
+    assert (tmp_path / ("run" + PARTIAL_SUFFIX)).is_dir() and not out.exists()
+    recs = [record(k) for k in range(4)]
+    for r in recs:
+        w.append(r)
+    assert w.close({**info, "status": "completed"}) == out
+    assert not (tmp_path / ("run" + PARTIAL_SUFFIX)).exists()
+    run = load_run(out)
+    tol = 1e-15 if precise else 6e-7  # the columns' own formats: 6 decimals for poses
+    assert run.info["status"] == "completed" and run.n_steps == 4 and not run.truncated
+    np.testing.assert_allclose(run.base, [r.base for r in recs], atol=tol)
+    np.testing.assert_allclose(run.q, [r.q for r in recs], atol=tol)
+    np.testing.assert_allclose(run.end, [r.end for r in recs], atol=tol)
+    np.testing.assert_allclose(run.des, [r.des for r in recs], atol=tol)
+    assert run.contact.tolist() == [list(r.contact) for r in recs]
+    assert run.phase.tolist() == [r.phase for r in recs]
+    assert run.solver.tolist() == ["s, with comma"] * 4
+    assert run.fallback_name.tolist() == ["pinv", "", "pinv", ""]
+    assert run.limit_violations.tolist() == [0, 1, 2, 3]
+    # columns RunData does not name land in `extra`, parsed by their declared kind
+    assert run.extra["plant_converged"].tolist() == [True, False, True, True]
+    np.testing.assert_allclose(run.extra["height_error"], 3e-6)
+
+
+def test_abort_keeps_the_partial_directory_with_its_status(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    w = RunWriter(out, HEADER, {"legs": list(HEADER.legs), "status": "running"})
+    w.append(record(0))
+    part = w.abort({"legs": list(HEADER.legs), "status": "interrupted"})
+    assert not out.exists() and part.name == "run" + PARTIAL_SUFFIX
+    assert json.loads((part / "run.json").read_text())["status"] == "interrupted"
+    assert load_run(part).n_steps == 1
