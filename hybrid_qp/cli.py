@@ -1,14 +1,18 @@
 """Command-line interface: ``hybrid-qp <command>``.
 
-Every command turns a :class:`~hybrid_qp.exceptions.HybridQPError` into one clear line on
-stderr and exit status 2; ``--debug`` shows the traceback instead.
+Every failure is one line on stderr: a :class:`~hybrid_qp.exceptions.HybridQPError` (bad
+input, a refused output path), an operating-system error (with the path) or running out of
+memory exit with status 2; Ctrl-C exits 130 and SIGTERM 143, a running simulation recording
+``interrupted``. ``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 from hybrid_qp.exceptions import HybridQPError
@@ -59,11 +63,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", default="silo4")
     s.add_argument("--leg", default="1", help="leg name or 1-based index")
     s.add_argument("--codegen", metavar="DIR", help="also write generated C code to DIR")
+    s.add_argument("--force", action="store_true",
+                   help="replace generated code files written earlier (never other files)")
     cmds["equations"] = _lazy("equations")
 
     s = sub.add_parser("urdf", help="export a robot description as URDF")
     s.add_argument("--robot", default="silo4")
     s.add_argument("--out", required=True, help="output .urdf file")
+    s.add_argument("--force", action="store_true",
+                   help="replace an existing URDF written by hybrid-qp (never another file)")
     cmds["urdf"] = _lazy("urdf")
 
     s = sub.add_parser("analyze", help="rank / null-space analysis of every mode's partition")
@@ -76,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenario", default="paper_circle", help="scenario name or TOML path")
     s.add_argument("--formulation", default="paper_pinv", help="formulation name or TOML path")
     s.add_argument("--out", default=None,
-                   help="run directory (default runs/<scenario>-<formulation>)")
+                   help="run directory (default runs/<scenario>-<formulation>); must be new, "
+                        "or an earlier run with --force")
+    s.add_argument("--force", action="store_true",
+                   help="replace an existing run directory of hybrid-qp (never other files)")
     s.add_argument("--duration", type=float, default=None,
                    help="override the scenario duration [s]")
     s.add_argument("--no-progress", action="store_true")
@@ -95,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.add_argument("--duration", type=float, default=None)
     s.add_argument("--every", type=int, default=1)
+    s.add_argument("--force", action="store_true",
+                   help="replace an earlier export in --out (never other files)")
     s.add_argument("--no-progress", action="store_true")
     cmds["export-qps"] = _lazy("export-qps")
 
@@ -113,9 +126,27 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, delivered as an interruption so that a run records ``interrupted``."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _os_error_line(exc: OSError) -> str:
+    """``<what went wrong>: <path>`` of an OS error (both paths for a rename)."""
+    what = exc.strerror or type(exc).__name__
+    paths = [p for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{what}: " + " -> ".join(map(str, paths)) if paths else f"{what}: {exc}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args._cmds[args.command](args) or 0)
     except HybridQPError as exc:
@@ -123,6 +154,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"hybrid-qp {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"hybrid-qp {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"hybrid-qp {args.command}: interrupted", file=sys.stderr)
         return 130
@@ -131,6 +165,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        if args.debug:
+            raise
+        print(f"hybrid-qp {args.command}: error: {_os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        if args.debug:
+            raise
+        print(f"hybrid-qp {args.command}: error: out of memory (an input asks for more than "
+              "this machine has)", file=sys.stderr)
+        return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ __all__ = [
     "SolverNotFound",
     "SolverError",
     "QPProblemError",
+    "OutputError",
 ]
 
 
@@ -121,3 +122,19 @@ class QPProblemError(ConfigError):
                  field: str | None = None, value: Any = None) -> None:
         self.message = message
         super().__init__(message, source, field, value)
+
+
+class OutputError(HybridQPError, OSError):
+    """An output path cannot be used or written; nothing outside it was touched.
+
+    Attributes:
+        path: The offending path.
+        action: What was being done (``"create the run directory"``, ...).
+        reason: Why it failed (a refusal, or the operating system's error text).
+    """
+
+    def __init__(self, path: str | Path, action: str, reason: str) -> None:
+        self.path = str(path)
+        self.action = action
+        self.reason = reason
+        super().__init__(f"cannot {action} {self.path}: {reason}")

@@ -36,13 +36,15 @@ class ExperimentResult:
 def run_experiment(scenario: str | Path | Scenario,
                    formulation: str | Path | FormulationConfig,
                    out_dir: str | Path, *, duration: float | None = None,
-                   progress: bool = True) -> ExperimentResult:
+                   progress: bool = True, force: bool = False) -> ExperimentResult:
     """Run ``scenario`` with ``formulation`` into ``out_dir``, then write ``metrics.json``.
 
     A metrics failure never loses the finished run: it is recorded as
-    ``{"metrics_error": "..."}`` in ``metrics.json`` and in the returned metrics.
+    ``{"metrics_error": "..."}`` in ``metrics.json`` and in the returned metrics. ``force``
+    replaces an existing run directory of this program (never anything else).
     """
-    res = run(scenario, formulation, out_dir, duration=duration, progress=progress)
+    res = run(scenario, formulation, out_dir, duration=duration, progress=progress,
+              force=force)
     try:
         metrics = write_metrics(res.out_dir)
     except Exception as exc:  # noqa: BLE001 - a metrics bug must not lose a finished run
@@ -56,7 +58,8 @@ def cli_run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     fc = load_formulation(args.formulation)
     out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{fc.name}"
-    res = run_experiment(sc, fc, out, duration=args.duration, progress=not args.no_progress)
+    res = run_experiment(sc, fc, out, duration=args.duration, progress=not args.no_progress,
+                         force=getattr(args, "force", False))
     mt = res.metrics
     print(f"{sc.name} / {fc.name}: {res.status}, {res.steps} steps in {res.wall_time:.1f} s "
           f"-> {res.out_dir}")

@@ -38,7 +38,15 @@ import numpy as np
 from hybrid_qp.control.base import ControlProblem, StepResult
 from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.control.solvers import QPProblem, QPSolution
-from hybrid_qp.exceptions import FormulationError
+from hybrid_qp.exceptions import FormulationError, OutputError
+from hybrid_qp.output import (
+    DirectoryLock,
+    check_output_path,
+    json_marker,
+    made_by_us,
+    remove_own_directory,
+)
+from hybrid_qp.rundir.writer import OWN_ENTRY
 from hybrid_qp.sim.scenario import Scenario, load_scenario
 
 __all__ = ["RecordingSolver", "ExportedStep", "export_qps", "cli_export", "INDEX_JSON"]
@@ -161,22 +169,48 @@ class RecordingSolver:
             found=bool(sol.found), status=str(sol.status), objective=obj))
 
 
-def _clear(out: Path) -> None:
-    for pat in ("step_*.npz", INDEX_JSON):
-        for p in out.glob(pat):
-            p.unlink()
+def _own_entry(name: str) -> bool:
+    """An entry an export writes: its index, step files, and its run directory's files."""
+    top, _, rest = name.partition("/")
+    if top in ("run", "run.partial"):
+        return not rest or OWN_ENTRY(rest)
+    return (not rest and (name == INDEX_JSON or name.startswith(f".{INDEX_JSON}.")
+                          or (name.startswith("step_") and name.endswith(".npz"))))
+
+
+def _prepare_out(out_dir: str | Path, force: bool) -> Path:
+    """The export directory, new or (with ``force``) an earlier export emptied of its files."""
+    action = "write the QP export"
+    out = check_output_path(out_dir, action)
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise OutputError(out, action, "it exists and is not a directory")
+    if out.exists() and any(out.iterdir()):  # an empty directory holds nothing to lose
+        if not made_by_us(out, INDEX_JSON, json_marker("steps")):
+            raise OutputError(out, action, "it exists and is not a QP export of hybrid_qp; "
+                                           "name a new directory")
+        if DirectoryLock.is_locked(out):
+            raise OutputError(out, action, "another export is writing it")
+        if not force:
+            raise OutputError(out, action, "it holds an earlier export; pass --force to "
+                                           "replace it (or name a new directory)")
+        remove_own_directory(out, _own_entry, action)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(out, action, exc.strerror or str(exc)) from None
+    return out
 
 
 def export_qps(scenario: str | Path | Scenario, formulation: str | Path | FormulationConfig,
                out_dir: str | Path, duration: float | None = None, every: int = 1, *,
-               progress: bool = False) -> list[Path]:
+               progress: bool = False, force: bool = False) -> list[Path]:
     """Run the closed loop and save each control step's QP and its recorded solution.
 
     Args:
         scenario: Scenario name, path or object.
         formulation: A ``qp`` formulation (name, path or object).
-        out_dir: Output directory (created; earlier ``step_*.npz`` and ``index.json`` in it
-            are removed first).
+        out_dir: Output directory: new or empty, or an earlier export that ``force`` replaces (only
+            the files an export writes are removed; anything else is refused).
         duration: Override of the scenario duration [s].
         every: Keep every ``every``-th control step (>= 1).
         progress: Progress bar of the run on stderr.
@@ -200,14 +234,13 @@ def export_qps(scenario: str | Path | Scenario, formulation: str | Path | Formul
     if not isinstance(every, int) or isinstance(every, bool) or every < 1:
         raise FormulationError(f"every must be an integer >= 1, got {every!r}", "<cli>",
                                "every", every)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _clear(out)
     sim = Simulation(sc, fc)
     ctrl = sim.controller
     if not hasattr(ctrl, "solver"):
         raise FormulationError(f"the controller of {fc.name!r} has no QP backend to record",
                                fc.source, "formulation", fc.kind)
+    out = _prepare_out(out_dir, force)
+    lock = DirectoryLock(out, "write the QP export")
     clock = _Clock()
     rec = RecordingSolver(ctrl.solver, out, sc.dt, every, clock)
     ctrl.solver = rec  # type: ignore[attr-defined]
@@ -229,6 +262,7 @@ def export_qps(scenario: str | Path | Scenario, formulation: str | Path | Formul
                       "step_NNNNNN.solution.npz: x found status solver primal_residual "
                       "solve_time iterations t [warm_start y z z_box]",
             "steps": [s.__dict__ for s in rec.steps]})
+        lock.release()
     return [out / s.file for s in rec.steps]
 
 
@@ -236,7 +270,8 @@ def cli_export(args: argparse.Namespace) -> int:
     """``hybrid-qp export-qps --scenario S --formulation F --out DIR [--duration T]
     [--every N] [--no-progress]``."""
     files = export_qps(args.scenario, args.formulation, args.out, duration=args.duration,
-                       every=args.every, progress=not args.no_progress)
+                       every=args.every, progress=not args.no_progress,
+                       force=getattr(args, "force", False))
     index = json.loads((Path(args.out) / INDEX_JSON).read_text(encoding="utf-8"))
     n_fail = sum(1 for s in index["steps"] if not s["found"])
     sizes = sorted({(s["n"], s["n_eq"], s["n_ineq"]) for s in index["steps"]})

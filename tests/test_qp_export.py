@@ -27,7 +27,7 @@ import pytest
 import qpsolvers
 
 from hybrid_qp.control.solvers import QPDuals, QPProblem
-from hybrid_qp.exceptions import FormulationError
+from hybrid_qp.exceptions import FormulationError, OutputError
 from hybrid_qp.qp_export import INDEX_JSON, cli_export, export_qps
 from hybrid_qp.sim.runner import run
 
@@ -113,14 +113,31 @@ def test_recording_does_not_change_the_run(exported: tuple[Path, list[Path]],
 
 def test_every_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "e"
-    (out).mkdir()
-    (out / "step_999999.npz").write_bytes(b"stale")
     args = argparse.Namespace(scenario="short_bump", formulation="qp_qpsolvers_daqp",
-                              out=str(out), duration=0.2, every=5, no_progress=True)
+                              out=str(out), duration=0.3, every=5, no_progress=True,
+                              force=False)
+    assert cli_export(args) == 0
+    assert sorted(p.name for p in out.glob("step_*[0-9].npz")) == \
+        [f"step_{k:06d}.npz" for k in (0, 5, 10, 15, 20, 25)]
+    assert "6 QPs (0 not solved by qpsolvers:daqp)" in capsys.readouterr().out
+    # an earlier export is replaced only with force, and then holds only the new steps
+    args.duration = 0.2
+    with pytest.raises(OutputError, match="pass --force"):
+        cli_export(args)
+    args.force = True
     assert cli_export(args) == 0
     assert sorted(p.name for p in out.glob("step_*[0-9].npz")) == \
         [f"step_{k:06d}.npz" for k in (0, 5, 10, 15)]
-    assert "4 QPs (0 not solved by qpsolvers:daqp)" in capsys.readouterr().out
+
+
+def test_export_never_touches_a_foreign_directory(tmp_path: Path) -> None:
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "step_999999.npz").write_bytes(b"a user's file")
+    with pytest.raises(OutputError, match="not a QP export"):
+        export_qps("short_bump", "qp_qpsolvers_daqp", out, duration=0.1, force=True)
+    assert [p.name for p in out.iterdir()] == ["step_999999.npz"]
+    assert (out / "step_999999.npz").read_bytes() == b"a user's file"
 
 
 def test_export_needs_a_qp_formulation(tmp_path: Path) -> None:

@@ -39,7 +39,7 @@ from typing import Any, TypeVar
 from hybrid_qp.config import Fields, read_toml
 from hybrid_qp.exceptions import ConfigError, ScenarioError
 
-__all__ = ["BenchConfig", "BenchRun", "load_bench", "parse_bench"]
+__all__ = ["BenchConfig", "BenchRun", "load_bench", "parse_bench", "run_dir_name"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _T = TypeVar("_T")
@@ -98,7 +98,7 @@ class BenchConfig:
         for sc_name, sc_file, sc_duration in self.scenarios:
             for fo_name, fo_file, solver in self.formulations:
                 for rep in range(1, self.repeat + 1):
-                    d = _safe(f"{sc_name}-{fo_name}-r{rep}")
+                    d = run_dir_name(sc_name, fo_name, rep)
                     cells.append(BenchRun(
                         scenario=sc_name, formulation=fo_name, repeat=rep,
                         scenario_file=sc_file, formulation_file=fo_file, solver=solver,
@@ -108,8 +108,20 @@ class BenchConfig:
         return cells
 
 
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+def _escape(name: str) -> str:
+    """``name`` with every character outside ``[A-Za-z0-9_.]`` as ``%XX`` (UTF-8 bytes)."""
+    return "".join(ch if re.fullmatch(r"[A-Za-z0-9_.]", ch)
+                   else "".join(f"%{b:02X}" for b in ch.encode("utf-8")) for ch in name)
+
+
+def run_dir_name(scenario: str, formulation: str, repeat: int) -> str:
+    """``<scenario>-<formulation>-r<repeat>``, each name escaped (:func:`_escape`).
+
+    Injective by construction: an escaped name holds no ``-``, so the two separators are
+    where the names end, and distinct names escape to distinct strings. Plain names
+    (letters, digits, ``_``, ``.``) keep their spelling.
+    """
+    return f"{_escape(scenario)}-{_escape(formulation)}-r{repeat}"
 
 
 def _is_path(spec: str) -> bool:

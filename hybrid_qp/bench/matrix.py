@@ -56,7 +56,10 @@ def default_run(scenario: str, formulation: str, out_dir: Path, *, duration: flo
     """
     from hybrid_qp.experiment import run_experiment
 
-    return run_experiment(scenario, formulation, out_dir, duration=duration, progress=progress)
+    # the bench owns its runs/ directory: a cell re-run after a kill replaces that cell's own
+    # earlier run directory (the writer never removes anything it did not write)
+    return run_experiment(scenario, formulation, out_dir, duration=duration, progress=progress,
+                          force=True)
 
 
 def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int | None = None,

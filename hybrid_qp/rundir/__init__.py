@@ -13,7 +13,8 @@ ends, so a finished directory is always complete; an interrupted run leaves
 saying ``interrupted``.
 
 Files: ``files`` (names), ``columns`` (the declaration), ``writer`` (:class:`RunWriter`),
-``reader`` (:func:`load_run`).
+``reader`` (:func:`load_run`). The writer follows :mod:`hybrid_qp.output` (a run never
+deletes or overwrites anything it did not write).
 
 **Columns.** :data:`COLUMNS` declares every column once, in file order, with its kind,
 format, unit and meaning; ``python -m hybrid_qp.rundir`` prints them as a table. Per-joint
@@ -39,7 +40,7 @@ from __future__ import annotations
 from hybrid_qp.rundir.columns import COLUMNS, Column, RunHeader, StepRecord, describe_columns
 from hybrid_qp.rundir.files import METRICS_JSON, PARTIAL_SUFFIX, RUN_JSON, TIMESERIES_CSV
 from hybrid_qp.rundir.reader import RunData, load_run, read_run_info
-from hybrid_qp.rundir.writer import FLUSH_PERIOD, RunWriter
+from hybrid_qp.rundir.writer import FLUSH_PERIOD, RUN_MARKER, RunWriter, is_run_directory
 
 __all__ = [
     "Column",
@@ -48,6 +49,8 @@ __all__ = [
     "StepRecord",
     "RunWriter",
     "FLUSH_PERIOD",
+    "RUN_MARKER",
+    "is_run_directory",
     "RunData",
     "load_run",
     "read_run_info",

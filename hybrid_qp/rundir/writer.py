@@ -1,28 +1,60 @@
 """Writing a run directory: :class:`RunWriter` (``run.json`` as it changes, rows as they come).
 
 The directory is built in ``<out>.partial/`` and renamed to ``<out>/`` by
-:meth:`RunWriter.close`, so a finished directory is always complete; an interrupted run
-leaves ``<out>.partial/`` with a readable time series (flushed about every
+:meth:`RunWriter.close`, so a finished directory is always complete; an interrupted or
+failed run leaves ``<out>.partial/`` with a readable time series (flushed about every
 :data:`FLUSH_PERIOD` seconds) and ``run.json`` with its status. JSON is written atomically.
+
+Output safety (the rules of :mod:`hybrid_qp.output`): ``out`` and ``out.partial``
+may not exist, except as empty directories or as run directories of this program
+(``run.json`` holding :data:`RUN_MARKER`) that the caller asks to replace with ``force``;
+only the files a run writes are ever removed. The partial directory is locked while the
+run writes it, so a second run into the same ``out`` is refused.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import os
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
 from hybrid_qp.atomic import write_json_atomic
+from hybrid_qp.exceptions import OutputError
+from hybrid_qp.output import (
+    DirectoryLock,
+    check_output_path,
+    made_by_us,
+    own_names,
+    remove_own_directory,
+)
 from hybrid_qp.rundir.columns import Column, RunHeader, StepRecord
-from hybrid_qp.rundir.files import PARTIAL_SUFFIX, RUN_JSON, TIMESERIES_CSV
+from hybrid_qp.rundir.files import METRICS_JSON, PARTIAL_SUFFIX, RUN_JSON, TIMESERIES_CSV
 
-__all__ = ["RunWriter", "FLUSH_PERIOD"]
+__all__ = ["RunWriter", "FLUSH_PERIOD", "RUN_MARKER", "RUN_FORMAT", "is_run_directory"]
 
 FLUSH_PERIOD = 1.0  # [s] of wall time between flushes of the time series
+RUN_MARKER = "hybrid_qp_run"  # run.json key that marks a directory as a run of this program
+RUN_FORMAT = 1  # its value: the run-directory format version
+_LEGACY_KEYS = ("scenario", "formulation", "robot", "status")  # run.json before the marker
+
+#: The entries a run directory may hold: what the writer and the metrics write (and the
+#: temporary files of their atomic writes, left behind by a kill).
+OWN_ENTRY = own_names((RUN_JSON, TIMESERIES_CSV, METRICS_JSON),
+                      (f".{RUN_JSON}.", f".{METRICS_JSON}."))
+
+
+def _is_run_json(p: Path) -> bool:
+    obj = json.loads(p.read_text(encoding="utf-8"))
+    return isinstance(obj, dict) and (RUN_MARKER in obj or all(k in obj for k in _LEGACY_KEYS))
+
+
+def is_run_directory(path: str | Path) -> bool:
+    """True when ``path`` is a run directory this program wrote (not a link)."""
+    return made_by_us(Path(path), RUN_JSON, _is_run_json)
 
 
 def _cell(c: Column, i: int | None, precise: bool) -> Callable[[StepRecord], str]:
@@ -64,25 +96,75 @@ class RunWriter:
     """
 
     def __init__(self, out_dir: str | Path, header: RunHeader, info: dict[str, Any], *,
-                 precise: bool = False) -> None:
-        self.out_dir = Path(out_dir)
+                 precise: bool = False, force: bool = False) -> None:
+        self.out_dir = check_output_path(out_dir, "write the run directory")
         self.partial_dir = self.out_dir.with_name(self.out_dir.name + PARTIAL_SUFFIX)
-        if self.partial_dir.exists():
-            shutil.rmtree(self.partial_dir)
-        self.partial_dir.mkdir(parents=True)
-        self.header = header
-        cols = header.expand()
-        self._cells = [_cell(c, i, precise) for c, _, i in cols]
-        self.write_info(info)
-        self._fh: IO[str] | None = open(self.partial_dir / TIMESERIES_CSV, "w", newline="")
-        self._csv = csv.writer(self._fh)
-        self._csv.writerow([name for _, name, _ in cols])
+        self.force = force
+        self._check_replaceable(self.out_dir, "an earlier run")
+        self._lock = self._make_partial()
+        try:
+            self.header = header
+            cols = header.expand()
+            self._cells = [_cell(c, i, precise) for c, _, i in cols]
+            self.write_info(info)
+            self._fh: IO[str] | None = open(self.partial_dir / TIMESERIES_CSV, "w",
+                                            newline="")
+            self._csv = csv.writer(self._fh)
+            self._csv.writerow([name for _, name, _ in cols])
+        except OSError as exc:
+            self._lock.release()
+            raise OutputError(self.partial_dir, "write the run directory",
+                              exc.strerror or str(exc)) from None
         self._last_flush = time.perf_counter()
         self.rows = 0
 
+    def _check_replaceable(self, path: Path, what: str) -> None:
+        """Refuse an existing ``path`` unless it is a run directory that ``force`` replaces."""
+        action = "write the run directory"
+        if not (path.exists() or path.is_symlink()):
+            return
+        if path.is_symlink():
+            raise OutputError(path, action, "it exists as a symbolic link; name a new "
+                                            "directory")
+        if not path.is_dir():
+            raise OutputError(path, action, "it exists and is not a directory")
+        if not any(path.iterdir()):  # an empty directory holds nothing to lose
+            return
+        if not is_run_directory(path):
+            raise OutputError(path, action, "it exists and is not a run directory of "
+                                            "hybrid_qp; name a new directory")
+        if DirectoryLock.is_locked(path):
+            raise OutputError(path, action, "another run is writing it")
+        if not self.force:
+            raise OutputError(path, action, f"it holds {what}; pass --force to replace it "
+                                            "(or name a new directory)")
+        remove_own_directory(path, OWN_ENTRY, action, dry_run=True)
+
+    def _make_partial(self) -> DirectoryLock:
+        """Create and lock ``<out>.partial`` (replacing a stale one only with ``force``)."""
+        action = "write the run directory"
+        p = self.partial_dir
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(p.parent, "create the parent of the run directory",
+                              exc.strerror or str(exc)) from None
+        for _attempt in range(2):
+            try:
+                p.mkdir()
+            except FileExistsError:
+                self._check_replaceable(p, "the partial files of an interrupted run")
+                remove_own_directory(p, OWN_ENTRY, action)
+                continue
+            except OSError as exc:
+                raise OutputError(p, action, exc.strerror or str(exc)) from None
+            lock = DirectoryLock(p, action)
+            return lock
+        raise OutputError(p, action, "another run created it at the same time")
+
     def write_info(self, info: dict[str, Any]) -> None:
-        """Replace ``run.json`` (atomically)."""
-        write_json_atomic(self.partial_dir / RUN_JSON, info)
+        """Replace ``run.json`` (atomically), marked as a run of this program."""
+        write_json_atomic(self.partial_dir / RUN_JSON, {RUN_MARKER: RUN_FORMAT, **info})
 
     def append(self, record: StepRecord) -> None:
         """Write one row; the file is flushed about every :data:`FLUSH_PERIOD` seconds."""
@@ -100,22 +182,47 @@ class RunWriter:
             self._fh = None
 
     def abort(self, info: dict[str, Any]) -> Path:
-        """Close the time series, write ``info`` (e.g. status ``interrupted``), keep partial."""
-        self._close_csv()
-        self.write_info(info)
+        """Close the time series, write ``info`` (``interrupted``, ``failed:...``), keep partial.
+
+        Best effort: an OS error here (a full disk) does not hide the error that caused the
+        abort; the lock is released in any case.
+        """
+        try:
+            self._close_csv()
+            self.write_info(info)
+        except OSError:
+            pass
+        finally:
+            self._lock.release()
         return self.partial_dir
 
     def close(self, info: dict[str, Any]) -> Path:
-        """Close the time series, write the final ``info`` and publish the directory."""
-        self._close_csv()
-        self.write_info(info)
-        if self.out_dir.exists():
-            shutil.rmtree(self.out_dir)
-        os.replace(self.partial_dir, self.out_dir)
+        """Close the time series, write the final ``info`` and publish the directory.
+
+        Raises:
+            OutputError: the final directory cannot be published (the run stays, complete,
+                in the partial directory, which the message names).
+        """
+        try:
+            self._close_csv()
+            self.write_info(info)
+            if self.out_dir.exists() or self.out_dir.is_symlink():
+                self._check_replaceable(self.out_dir, "an earlier run")
+                remove_own_directory(self.out_dir, OWN_ENTRY, "replace the run directory")
+            os.replace(self.partial_dir, self.out_dir)
+        except OSError as exc:
+            reason = exc.reason if isinstance(exc, OutputError) else exc.strerror or str(exc)
+            raise OutputError(self.out_dir, "publish the run directory",
+                              f"{reason}; the run is kept in {self.partial_dir}") from None
+        finally:
+            self._lock.release()
         return self.out_dir
 
     def __enter__(self) -> RunWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._close_csv()
+        try:
+            self._close_csv()
+        except OSError:
+            pass

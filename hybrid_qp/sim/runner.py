@@ -152,14 +152,20 @@ class Simulation:
 
     # ------------------------------------------------------------------ loop
     def run(self, out_dir: str | Path, *, duration: float | None = None,
-            progress: bool = True) -> RunSummary:
-        """Run the loop and write the run directory ``out_dir`` (:mod:`hybrid_qp.rundir`)."""
+            progress: bool = True, force: bool = False) -> RunSummary:
+        """Run the loop and write the run directory ``out_dir`` (:mod:`hybrid_qp.rundir`).
+
+        ``force`` replaces an existing run directory of this program (never anything else).
+        An exception inside the loop leaves ``<out_dir>.partial`` with ``run.json`` status
+        ``failed:<Type>: <message>`` (``interrupted`` for Ctrl-C / SIGTERM) and the rows
+        written so far, then propagates.
+        """
         sc = self.scenario
         T = sc.duration if duration is None else duration
         n_steps = int(round(T / sc.dt))
         started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         writer = RunWriter(out_dir, RunHeader(tuple(self.model.joint_names), tuple(self.legs)),
-                           self.run_json("running", started=started, duration=T))
+                           self.run_json("running", started=started, duration=T), force=force)
         wall0 = time.perf_counter()
         status = "completed"
         k = 0
@@ -231,8 +237,10 @@ class Simulation:
                     if tip.margin < TIP_OVER_STOP:
                         status = "tip_over"
                         break
-        except KeyboardInterrupt:
-            writer.abort(self.run_json("interrupted", started=started, steps=k,
+        except BaseException as exc:
+            why = ("interrupted" if isinstance(exc, KeyboardInterrupt)
+                   else f"failed:{type(exc).__name__}: {exc}")
+            writer.abort(self.run_json(why, started=started, steps=writer.rows,
                                        wall_time=time.perf_counter() - wall0, duration=T))
             raise
         wall = time.perf_counter() - wall0
@@ -267,10 +275,10 @@ class Simulation:
 
 
 def run(scenario: str | Path | Scenario, formulation: str | Path | FormulationConfig,
-        out_dir: str | Path, *, duration: float | None = None,
-        progress: bool = True) -> RunSummary:
+        out_dir: str | Path, *, duration: float | None = None, progress: bool = True,
+        force: bool = False) -> RunSummary:
     """Run one scenario with one formulation and write its run directory."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     fc = formulation if isinstance(formulation, FormulationConfig) else \
         load_formulation(formulation)
-    return Simulation(sc, fc).run(out_dir, duration=duration, progress=progress)
+    return Simulation(sc, fc).run(out_dir, duration=duration, progress=progress, force=force)
