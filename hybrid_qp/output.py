@@ -59,7 +59,7 @@ def _forbidden(p: Path) -> str | None:
 
 
 def check_output_path(path: str | Path, action: str) -> Path:
-    """``path`` as a Path after the checks every output path passes (NUL, ``/``, cwd, ancestors).
+    """``path`` (normalised) after the checks every output path passes (NUL, ``/``, cwd, ...).
 
     Raises:
         OutputError: the path is empty, holds a NUL or is one the rules refuse outright.
@@ -69,7 +69,7 @@ def check_output_path(path: str | Path, action: str) -> Path:
         raise OutputError("''", action, "the path is empty")
     if "\0" in text:
         raise OutputError(repr(text), action, "the path contains a NUL character")
-    p = Path(text)
+    p = Path(os.path.normpath(text))  # lexically: `a/../b` is b, and no `a` is created
     why = _forbidden(p)
     if why:
         raise OutputError(p, action, f"{why}; name a new directory")

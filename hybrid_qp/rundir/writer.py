@@ -146,6 +146,9 @@ class RunWriter:
         p = self.partial_dir
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise OutputError(p.parent, "create the parent of the run directory",
+                              "a file of that name is in the way (not a directory)") from None
         except OSError as exc:
             raise OutputError(p.parent, "create the parent of the run directory",
                               exc.strerror or str(exc)) from None
