@@ -419,3 +419,14 @@ def test_bench_names_that_used_to_collide() -> None:
     assert run_dir_name("f-α", "x", 1) != run_dir_name("f-β", "x", 1)
     assert run_dir_name("s", "x-f", 1) != run_dir_name("s-x", "f", 1)
     assert run_dir_name("short_bump", "paper_pinv", 1) == "short_bump-paper_pinv-r1"
+
+
+def test_cli_bench_into_a_users_directory(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "res").mkdir()
+    (tmp_path / "res" / "plan.md").write_text("mine")
+    before = snapshot(tmp_path)
+    code, err = cli(capsys, "bench", str(ROOT / "benchmarks" / "bench_short.toml"), "--out",
+                    "res", "--no-progress")
+    assert code == 2 and "\n" not in err and "'plan.md'" in err
+    assert snapshot(tmp_path) == before

@@ -28,7 +28,7 @@ from typing import Any
 
 from hybrid_qp.atomic import write_text_atomic
 from hybrid_qp.bench.config import BenchConfig, BenchRun
-from hybrid_qp.bench.lock import exclusive_lock
+from hybrid_qp.bench.lock import LOCK_FILE, exclusive_lock
 from hybrid_qp.bench.machine import machine_info
 from hybrid_qp.bench.pool import RunFunction, execute, run_in_pool
 from hybrid_qp.bench.report import SUMMARY_MD, report_body, splice_results_md, summary_markdown
@@ -42,7 +42,8 @@ from hybrid_qp.bench.results import (
     row_key,
     write_results,
 )
-from hybrid_qp.exceptions import HybridQPError
+from hybrid_qp.exceptions import HybridQPError, OutputError
+from hybrid_qp.output import check_output_path, own_names
 from hybrid_qp.progress import ProgressBar
 
 __all__ = ["default_run", "run_bench"]
@@ -60,6 +61,34 @@ def default_run(scenario: str, formulation: str, out_dir: Path, *, duration: flo
     # earlier run directory (the writer never removes anything it did not write)
     return run_experiment(scenario, formulation, out_dir, duration=duration, progress=progress,
                           force=True)
+
+
+#: What a bench writes in its results directory (top level); anything else there is a user's.
+_OWN_TOP = own_names((RESULTS_CSV, SUMMARY_MD, LOCK_FILE, "runs", "errors"),
+                     (f".{RESULTS_CSV}.", f".{SUMMARY_MD}."))
+
+
+def _results_dir(root: Path) -> Path:
+    """The results directory, created, or an existing one holding only a bench's files.
+
+    Raises:
+        OutputError: a refused path (:func:`hybrid_qp.output.check_output_path`), a file, or
+            a directory holding something a bench does not write (named).
+    """
+    action = "write bench results into"
+    root = check_output_path(root, action)
+    if root.is_symlink() or (root.exists() and not root.is_dir()):
+        raise OutputError(root, action, "it exists and is not a directory")
+    if root.exists():
+        foreign = sorted(e.name for e in root.iterdir() if not _OWN_TOP(e.name))
+        if foreign:
+            raise OutputError(root, action, f"it holds {foreign[0]!r}, which a bench does not "
+                                            "write; name a new directory")
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(root, action, exc.strerror or str(exc)) from None
+    return root
 
 
 def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int | None = None,
@@ -88,8 +117,7 @@ def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int |
         HybridQPError: the results directory is locked by another bench, or results.csv
             there is malformed.
     """
-    root = Path(out) if out is not None else config.out
-    root.mkdir(parents=True, exist_ok=True)
+    root = _results_dir(Path(out) if out is not None else config.out)
     n_jobs = config.jobs if jobs is None else jobs
     if n_jobs < 1:
         raise HybridQPError(f"jobs must be >= 1, got {n_jobs}")
