@@ -21,6 +21,12 @@ working directory, as usual. Every scenario and formulation is loaded (and so va
 before any run starts: an unknown name or a malformed file is a
 :class:`~hybrid_qp.exceptions.ScenarioError` naming the bench file and the field.
 
+A shipped bench file can be named by its stem (``bench_short`` for
+``benchmarks/bench_short.toml``, found through :mod:`hybrid_qp.shipped`). So named, its
+outputs are the caller's, not the package's (a wheel's copy lies in site-packages): a
+relative ``out`` (and the default ``results/<name>``) resolves against the working directory
+and ``results_md`` is not spliced; its inputs still resolve against its own directory.
+
 The matrix (:meth:`BenchConfig.runs`) is scenario-major, then formulation, then repeat; the
 run directory of a cell is ``OUT/runs/<scenario>-<formulation>-r<repeat>`` (characters
 outside ``[A-Za-z0-9_.-]`` replaced by ``_``).
@@ -36,10 +42,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hybrid_qp.config import Fields, read_toml
+from hybrid_qp.config import Fields, read_toml, resolve_named_file
 from hybrid_qp.exceptions import ConfigError, ScenarioError
+from hybrid_qp.shipped import BENCH_PATTERN, BENCHMARKS_DIR, shipped_names
 
-__all__ = ["BenchConfig", "BenchRun", "load_bench", "parse_bench"]
+__all__ = ["BenchConfig", "BenchRun", "bench_path", "load_bench", "parse_bench"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _T = TypeVar("_T")
@@ -140,13 +147,16 @@ def _load_file(kind: str, spec: str, base: Path, src: str, fld: str,
     return obj, p.resolve()
 
 
-def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchConfig:
+def parse_bench(data: dict[str, Any], source: str | Path = "<dict>",
+                shipped: bool = False) -> BenchConfig:
     """Validate a bench table and load every scenario and formulation it names.
 
     Args:
         data: The parsed TOML.
         source: The bench file (relative paths are resolved against its directory; the
             working directory for ``"<dict>"``).
+        shipped: The bench file is a shipped one named by its name: ``out`` resolves against
+            the working directory and ``results_md`` is ignored (module docstring).
 
     Raises:
         ScenarioError: naming the bench file and the field: missing or mistyped fields,
@@ -181,7 +191,8 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
     jobs = f.int("jobs", 2, min=1)
     repeat = f.int("repeat", 1, min=1)
     out_s = f.str("out", "")
-    out = _resolve(base, out_s) if out_s else base / "results" / name
+    out_base = Path.cwd() if shipped else base
+    out = _resolve(out_base, out_s) if out_s else out_base / "results" / name
     md_s = f.str("results_md", "")
     section = f.str("section", name)
     if "\n" in section or "-->" in section:
@@ -219,11 +230,21 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
     return BenchConfig(name=name, scenarios=tuple(scenarios),
                        formulations=tuple(formulations), duration=duration, jobs=jobs,
                        repeat=repeat, out=out,
-                       results_md=_resolve(base, md_s) if md_s else None, section=section,
+                       results_md=_resolve(base, md_s) if md_s and not shipped else None,
+                       section=section,
                        description=description, source=src)
 
 
-def load_bench(path: str | Path) -> BenchConfig:
-    """Read and validate a bench TOML (see :func:`parse_bench`)."""
-    return parse_bench(read_toml(path, ScenarioError), path)
+def bench_path(name_or_path: str | Path) -> Path:
+    """Resolve a shipped bench name (``bench_short``) or a path to a bench file."""
+    return resolve_named_file(name_or_path, [BENCHMARKS_DIR], "bench",
+                              shipped_names([BENCHMARKS_DIR], BENCH_PATTERN), ScenarioError,
+                              listing="shipped benches")
+
+
+def load_bench(name_or_path: str | Path) -> BenchConfig:
+    """Read and validate a bench file, by path or shipped name (see :func:`parse_bench`)."""
+    path = bench_path(name_or_path)
+    named = path != Path(name_or_path)  # found as a shipped name, not given as a path
+    return parse_bench(read_toml(path, ScenarioError), path, shipped=named)
 

@@ -73,6 +73,7 @@ from hybrid_qp.control.rows import (
     row_from_table,
 )
 from hybrid_qp.exceptions import FormulationError
+from hybrid_qp.shipped import FORMULATIONS_DIR
 
 __all__ = [
     "FormulationConfig",
@@ -83,9 +84,6 @@ __all__ = [
     "FORMULATIONS_DIR",
     "ROW_SWITCHES",
 ]
-
-FORMULATIONS_DIR = Path(__file__).resolve().parents[2] / "formulations"
-
 
 #: The ``[qp]`` switches that stand for constraint rows (module docstring).
 ROW_SWITCHES = ("position_limits", "velocity_limits", "passive_limits", "tip_over",

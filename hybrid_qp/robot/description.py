@@ -43,6 +43,7 @@ from typing import Any, Literal
 
 from hybrid_qp.config import Fields, read_toml, resolve_named_file
 from hybrid_qp.exceptions import DescriptionError
+from hybrid_qp.shipped import ROBOTS_DIR
 
 __all__ = [
     "DHRow",
@@ -68,8 +69,6 @@ EndKind = Literal["wheel", "foot", "lockable_wheel", "hand"]
 JOINT_TYPES: tuple[str, ...] = ("revolute", "prismatic")
 JOINT_ROLES: tuple[str, ...] = ("active", "passive", "wheel", "locked")
 END_KINDS: tuple[str, ...] = ("wheel", "foot", "lockable_wheel", "hand")
-
-ROBOTS_DIR = Path(__file__).parent / "robots"
 
 
 @dataclass(frozen=True)

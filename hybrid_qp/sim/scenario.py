@@ -34,6 +34,7 @@ from hybrid_qp.config import Fields, read_toml, resolve_named_file
 from hybrid_qp.control.base import FAULT_KINDS
 from hybrid_qp.exceptions import HybridQPError, ScenarioError
 from hybrid_qp.robot.description import load_description, read_gait_order
+from hybrid_qp.shipped import SCENARIO_DIRS, SCENARIOS_DIR, shipped_names
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
 from hybrid_qp.sim.path import CirclePath, path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
@@ -41,7 +42,6 @@ from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 __all__ = ["Scenario", "FaultConfig", "load_scenario", "parse_scenario", "scenario_path",
            "SCENARIOS_DIR"]
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "scenarios"
 MAX_SWITCH_ANGLE_DEG = 90.0
 """Largest ``switching.a_deg`` / ``eps_deg`` [deg]: a body tilt beyond 90 deg is not a tilt."""
 
@@ -175,9 +175,8 @@ def _robot_gait_order(f: Fields, robot: str) -> tuple[str, ...]:
 
 def scenario_path(name_or_path: str | Path) -> Path:
     """Resolve a scenario name (``benchmarks/scenarios/<name>.toml``) or a path."""
-    have = sorted(x.stem for x in SCENARIOS_DIR.rglob("*.toml"))
-    return resolve_named_file(name_or_path, [SCENARIOS_DIR, SCENARIOS_DIR / "faults"],
-                              "scenario", have, ScenarioError)
+    return resolve_named_file(name_or_path, SCENARIO_DIRS, "scenario",
+                              shipped_names(SCENARIO_DIRS), ScenarioError)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
