@@ -17,7 +17,9 @@ read, edit and swap the files. ``hybrid_qp/_shipped/formulations`` and
 through the package (:func:`importlib.resources.files`) finds the files in every kind of
 install: a source tree on ``sys.path`` and an editable install read the checkout's own files
 through the links; a wheel holds copies of them at the same place
-(``[tool.setuptools.package-data]`` in ``pyproject.toml``).
+(``[tool.setuptools.package-data]`` in ``pyproject.toml``). Links rather than a
+``package-dir`` mapping: ``benchmarks/`` also holds scripts, which a package mapped onto it
+would install as modules, and the bench files must keep ``scenarios/`` beside them.
 
 Every directory here is an absolute, resolved :class:`pathlib.Path` (in a checkout: the real
 top-level folder, so that messages and run records name the file a user edits); the package
