@@ -94,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmds["run"] = _lazy("run")
 
     s = sub.add_parser("bench", help="run a scenario x formulation matrix (resumable)")
-    s.add_argument("config", help="bench TOML file")
+    s.add_argument("config", help="bench TOML file, or a shipped bench name (bench_short, ...)")
     s.add_argument("--out", default=None, help="results directory (default from the config)")
     s.add_argument("--jobs", type=int, default=None)
     s.add_argument("--no-progress", action="store_true")
