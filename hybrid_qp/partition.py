@@ -29,7 +29,10 @@ Partitions are data (TOML), one table per mode with optional phases, e.g.::
     known    = "rest"
 
 Patterns are shell globs over the names; ``{swing}`` expands to the phase's swing leg (to
-nothing in phase ``none``), ``{stance}`` to every other leg. Exactly one set may be ``"rest"``.
+nothing in phase ``none``), ``{stance}`` to every other leg. At most one set may be
+``"rest"``. ``phases`` is a non-empty list of distinct phases (default: the mode name, one
+unphased partition). A simulation checks, before it starts, that the file has a partition
+for every mode/phase its gait can reach (:meth:`Partitions.require`).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from hybrid_qp.config import Fields, read_toml
+from hybrid_qp.config import MAX_NAME_LENGTH, Fields, read_toml
 from hybrid_qp.exceptions import PartitionError
 from hybrid_qp.kinematics import Composite, composite
 from hybrid_qp.robot.model import KinematicsModel
@@ -282,6 +285,25 @@ class Partitions:
                                  self.source, "modes")
         return self.phases[key]
 
+    def require(self, keys: list[tuple[str, str]], why: str) -> None:
+        """Check that every ``(mode, phase)`` of ``keys`` has a partition.
+
+        Args:
+            keys: The mode/phase pairs a run can reach.
+            why: What reaches them, for the message (e.g. the scenario file).
+
+        Raises:
+            PartitionError: naming this file and ``modes.<mode>`` of the first missing pair.
+        """
+        missing = [k for k in keys if k not in self.phases]
+        if missing:
+            mode, phase = missing[0]
+            raise PartitionError(
+                f"no partition for mode {mode!r} phase {phase!r}, which {why} reaches "
+                "(missing: " + ", ".join(f"{m}/{p}" for m, p in missing) + "; have: "
+                + ", ".join(f"{m}/{p}" for m, p in self.phases) + ")",
+                self.source, f"modes.{mode}", phase)
+
     @property
     def modes(self) -> list[str]:
         return list(dict.fromkeys(m for m, _ in self.phases))
@@ -317,6 +339,8 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
     """
     root = Fields(data, source, "", PartitionError)
     modes = root.table("modes")
+    root.text("notes")
+    root.str("robot", "", max_length=MAX_NAME_LENGTH)  # the robot the file was written for
     root.check_unknown(["modes", "notes", "robot"])
     names = quantity_names(model)
     legs = [li.limb.name for li in model.legs]
@@ -328,10 +352,14 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
     for mode in modes.data:
         mf = modes.table(mode)
         phase_keys = mf.str_list("phases", [mode])
+        if not phase_keys:
+            raise mf.fail("phases", "the list is empty (omit it for an unphased mode)", [])
         for k, ph in enumerate(phase_keys):
             if ph != mode and ph != "none" and ph not in legs:
                 raise mf.fail(f"phases[{k}]", f"phase {ph!r} is not a leg name, 'none' or the "
                               f"mode name; legs: " + ", ".join(legs), ph)
+            if ph in phase_keys[:k]:
+                raise mf.fail(f"phases[{k}]", f"phase {ph!r} is listed twice", ph)
         raw: dict[str, Any] = {}
         for s in SETS:
             v = mf.data.get(s)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hybrid_qp.exceptions import ScenarioError
-from hybrid_qp.robot.description import load_description
+from hybrid_qp.robot.description import load_description, robot_path
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
@@ -15,22 +15,42 @@ def test_gait_order_defaults_to_the_robot_files(robot):
     assert sc.gait.order == load_description(robot).gait_order
 
 
-def test_a_given_gait_order_wins_and_needs_no_robot_file():
+def test_a_given_gait_order_wins():
     sc = parse_scenario({"duration": 1.0, "gait": {"order": ["leg2", "leg1"]}})
     assert sc.gait.order == ("leg2", "leg1")
-    # with the order given the robot is not read here (the simulation loads it)
-    sc = parse_scenario({"duration": 1.0, "robot": "no_such_robot", "gait": {"order": ["x"]}})
-    assert sc.robot == "no_such_robot"
 
 
-def test_unloadable_robot_without_gait_order_names_the_scenario_field(tmp_path):
+def test_the_gait_order_names_legs_of_the_robot(tmp_path):
     path = tmp_path / "s.toml"
-    path.write_text('duration = 1.0\nrobot = "no_such_robot"\n')
-    with pytest.raises(ScenarioError, match="give gait.order") as info:
+    path.write_text('duration = 1.0\n[gait]\norder = ["leg1", "leg9"]\n')
+    with pytest.raises(ScenarioError, match="'leg9' is not a leg; legs: leg1") as info:
+        load_scenario(path)
+    assert (info.value.source, info.value.field) == (str(path), "gait.order[1]")
+
+
+@pytest.mark.parametrize("gait", ["", '[gait]\norder = ["x"]\n'], ids=["default", "given"])
+def test_an_unknown_robot_names_the_scenario_file_and_field(tmp_path, gait):
+    """The robot is loaded with the scenario, whether or not it gives the gait order."""
+    path = tmp_path / "s.toml"
+    path.write_text('duration = 1.0\nrobot = "no_such_robot"\n' + gait)
+    with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     err = info.value
     assert (err.source, err.field, err.value) == (str(path), "robot", "no_such_robot")
-    assert "unknown robot 'no_such_robot'" in str(err)
+    assert str(err) == (f"{path}: robot: unknown robot 'no_such_robot'; shipped robots: "
+                        "rover, silo4")
+
+
+def test_a_robot_path_resolves_against_the_scenario_file(tmp_path):
+    robots = tmp_path / "robots"
+    robots.mkdir()
+    (robots / "mine.toml").write_text(robot_path("silo4").read_text(encoding="utf-8"))
+    sub = tmp_path / "scenarios"
+    sub.mkdir()
+    (sub / "s.toml").write_text('duration = 1.0\nrobot = "../robots/mine.toml"\n')
+    sc = load_scenario(sub / "s.toml")
+    assert sc.robot == str(sub / "../robots/mine.toml")
+    assert sc.gait.order == load_description("silo4").gait_order
 
 
 @pytest.mark.parametrize("name", ["short_bump", "paper_circle", "fault_stuck_joint"])

@@ -2,17 +2,24 @@
 
 A bench file (TOML) names the matrix::
 
-    name = "short"                      # [A-Za-z0-9_.-]+, names the results and the markers
-    description = "..."                 # optional, printed in summary.md
+    name = "short"                      # [A-Za-z0-9_.-]+ without '..', at most 128
+                                        # characters; names the results and the markers
+    description = "..."                 # optional, printed in summary.md (<= 10000 chars)
     scenarios = ["short_bump"]          # scenario names or paths to scenario TOMLs
     scenarios_glob = "scenarios/faults/*.toml"   # optional, added after ``scenarios``
     formulations = ["paper_pinv", "qp_qpsolvers_daqp"]   # names or paths
-    duration = 2.0                      # optional override of every scenario's duration [s]
-    jobs = 2                            # worker processes (default 2)
-    repeat = 1                          # runs per (scenario, formulation) (default 1)
+    duration = 2.0                      # optional override of every scenario's duration [s]:
+                                        # a whole multiple of each scenario's dt, at most
+                                        # 1e7 steps (hybrid_qp.sim.scenario.planned_steps)
+    jobs = 2                            # worker processes (default 2), [1, MAX_JOBS = 256]
+    repeat = 1                          # runs per (scenario, formulation) (default 1),
+                                        # [1, MAX_RUNS]; the whole matrix (scenarios x
+                                        # formulations x repeat) has at most MAX_RUNS =
+                                        # 10000 runs
     out = "results/short"               # results directory (default results/<name>)
     results_md = "RESULTS.md"           # optional: splice the table into this file ...
-    section = "short_bump, 20 s"        # ... under this heading (default: the name)
+    section = "short_bump, 20 s"        # ... under this heading (default: the name; one
+                                        # line of at most 200 characters, without '-->')
 
 Relative paths in a bench file (``scenarios`` entries that are paths, ``scenarios_glob``,
 ``out``, ``results_md``) are resolved against **the bench file's directory**, so a bench
@@ -36,10 +43,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hybrid_qp.config import Fields, read_toml
+from hybrid_qp.config import Fields, bare_message, read_toml
 from hybrid_qp.exceptions import ConfigError, ScenarioError
 
-__all__ = ["BenchConfig", "BenchRun", "load_bench", "parse_bench"]
+__all__ = ["MAX_JOBS", "MAX_RUNS", "BenchConfig", "BenchRun", "load_bench", "parse_bench"]
+
+MAX_RUNS = 10_000
+"""Most runs in a bench matrix (scenarios x formulations x repeat)."""
+MAX_JOBS = 256
+"""Most worker processes."""
+MAX_SECTION_LENGTH = 200
+"""Longest ``section`` heading [characters]."""
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
 _T = TypeVar("_T")
@@ -136,7 +150,10 @@ def _load_file(kind: str, spec: str, base: Path, src: str, fld: str,
         p = _resolve(base, spec) if _is_path(spec) else path_of(spec)
         obj = load(p)
     except ConfigError as exc:
-        raise ScenarioError(f"cannot load {kind} {spec!r}: {exc}", src, fld, spec) from None
+        # a bad name is the bench file's error; a bad file's error names that file
+        why = (bare_message(exc) if exc.source == "<cli>"
+               else f"cannot load {kind} {spec!r}: {exc}")
+        raise ScenarioError(why, src, fld, spec) from None
     return obj, p.resolve()
 
 
@@ -154,16 +171,16 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
             (its own error quoted), a glob matching nothing, duplicates.
     """
     from hybrid_qp.control.formulation import formulation_path, load_formulation
-    from hybrid_qp.sim.scenario import load_scenario, scenario_path
+    from hybrid_qp.sim.scenario import load_scenario, planned_steps, scenario_path
 
     src = str(source)
     base = Path(src).resolve().parent if src != "<dict>" else Path.cwd()
     f = Fields(data, src, "", ScenarioError)
-    name = f.str("name", Path(src).stem if src != "<dict>" else "bench")
+    name = f.name("name", Path(src).stem if src != "<dict>" else "bench")
     if not _NAME_RE.match(name):
         raise f.fail("name", f"must match [A-Za-z0-9_.-]+ (it names a directory and the "
                      f"RESULTS.md markers), got {name!r}", name)
-    description = f.str("description", "")
+    description = f.text("description")
     specs = [(f"scenarios[{k}]", s) for k, s in enumerate(f.str_list("scenarios", []))]
     pattern = f.str("scenarios_glob", "")
     if pattern:
@@ -177,17 +194,22 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
     fo_specs = f.str_list("formulations")
     if not fo_specs:
         raise f.fail("formulations", "the list is empty", [])
-    duration = f.float("duration", min=0.0, strict_min=True) if f.has("duration") else None
-    jobs = f.int("jobs", 2, min=1)
-    repeat = f.int("repeat", 1, min=1)
+    duration = f.float("duration") if f.has("duration") else None
+    jobs = f.int("jobs", 2, min=1, max=MAX_JOBS)
+    repeat = f.int("repeat", 1, min=1, max=MAX_RUNS)
     out_s = f.str("out", "")
     out = _resolve(base, out_s) if out_s else base / "results" / name
     md_s = f.str("results_md", "")
-    section = f.str("section", name)
+    section = f.str("section", name, max_length=MAX_SECTION_LENGTH)
     if "\n" in section or "-->" in section:
         raise f.fail("section", "must be one line without '-->'", section)
     f.check_unknown()
 
+    n_runs = len(specs) * len(fo_specs) * repeat
+    if n_runs > MAX_RUNS:
+        raise f.fail("repeat", f"the matrix has up to {len(specs)} scenario(s) x "
+                     f"{len(fo_specs)} formulation(s) x repeat {repeat} = {n_runs} runs; at "
+                     f"most {MAX_RUNS}", repeat)
     scenarios: list[tuple[str, str, float]] = []
     seen_files: set[Path] = set()
     seen_names: dict[str, str] = {}
@@ -202,6 +224,12 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
                                 f"{seen_names[sc.name]}: rows would collide", src, fld, spec)
         seen_files.add(rp)
         seen_names[sc.name] = str(rp)
+        if duration is not None:  # the override must suit every scenario's dt
+            try:
+                planned_steps(duration, sc.dt, src, "duration")
+            except ScenarioError as exc:
+                raise ScenarioError(f"{bare_message(exc)} (scenario {sc.name!r} of {rp})",
+                                    src, "duration", duration) from None
         scenarios.append((sc.name, str(rp), float(sc.duration)))
 
     formulations: list[tuple[str, str, str]] = []

@@ -1,37 +1,49 @@
 """Formulation files: one TOML per formulation + solver choice (what users swap).
 
-Layout (every key but ``formulation`` optional; defaults shown)::
+Layout (every key but ``formulation`` optional; defaults shown) and the range of every
+number (``[a, b]`` inclusive, ``(a, b)`` exclusive; a value outside it is rejected naming
+the file, the field, the value and the range)::
 
-    name = "qp_qpsolvers_daqp"
+    name = "qp_qpsolvers_daqp"       # a name (hybrid_qp.config): no separators, '..', NUL
+    description = "..."              # optional text, at most 10000 characters
     formulation = "qp"               # "pinv" (the paper's law), "qp", or a registered name
     partitions = "default"           # "default", "paper", or a path to a partitions TOML
+                                     # (relative: to this file's directory)
     [gains]
-    kappa = 2.0                      # error feedback gain [1/s], eqs. (18)-(22)
-    null_space = 1.0                 # k in the null-space step -k (I - A#A) Gamma, eq. (12)
+    kappa = 2.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
+    null_space = 1.0                 # k in the null-space step -k (I - A#A) Gamma, eq. (12);
+                                     # [0, 1e3] 1/s
     [objective]                      # eq. (17): k_to Lambda_to + dX_act' K_act dX_act
-    k_to = 1.0
-    K_act = 1.0                      # scalar, list (n_a) diagonal, or n_a x n_a matrix
+    k_to = 1.0                       # [0, 1e6]
+    K_act = 1.0                      # scalar or list (n_a) diagonal in [0, 1e6], or an
+                                     # n_a x n_a PSD matrix with entries in [-1e6, 1e6]
     [pinv]
-    damping = 0.0                    # damped pseudo-inverse A'(AA' + mu^2 I)^-1 [same units as A]
+    damping = 0.0                    # damped pseudo-inverse A'(AA' + mu^2 I)^-1 [same units
+                                     # as A]; [0, 100]
     unknown_estimate = "previous"    # eq. (19)-(20): X_unk(t-1) (paper) or "current"
     [qp]
-    weight = 1.0                     # W = weight * I in 1/2 |X - X0|_W^2
+    weight = 1.0                     # W = weight * I in 1/2 |X - X0|_W^2; (0, 1e6]
     desired_slack = true             # L1-penalised slack on the desired quantities only
-    slack_weight = 1e3               # rho: exact penalty while rho > the row multipliers
-    slack_regularization = 1e-4      # eps: quadratic term so every backend sees P > 0
-    free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables
+    slack_weight = 1e3               # rho: exact penalty while rho > the row multipliers;
+                                     # (0, 1e6]
+    slack_regularization = 1e-4      # eps: quadratic term so every backend sees P > 0;
+                                     # [1e-12, 1]
+    free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables;
+                                     # [1, 1e6] rad/s or m/s
     # the constraint rows, as switches (a fixed set, in this order):
     velocity_limits = true           # |X_act| <= velocity limit
     position_limits = true           # q + dt X_act within [lower + margin, upper - margin]
     passive_limits = true            # unknown passive joints kept in their limits too
     tip_over = true                  # linearised lambda_i(t + dt) >= lambda_min
-    lambda_min = 0.02
-    tip_recovery = 2.0               # [1/s] an edge below lambda_min recovers at this rate
-    limit_margin = 0.0               # [rad or m]
+    lambda_min = 0.02                # [-1, 1]
+    tip_recovery = 2.0               # [1/s] an edge below lambda_min recovers at this rate;
+                                     # [0, 1e3]
+    limit_margin = 0.0               # [rad or m]; [0, 1]
     [solver]
     name = "qpsolvers:daqp"          # see hybrid_qp.control.solvers.available_solvers()
     fallback = "pinv"                # "pinv" or "stop" when the QP fails
-    primal_tol = 1e-6                # a solve is "found" when its primal residual is below
+    primal_tol = 1e-6                # a solve is "found" when its primal residual is below;
+                                     # [1e-14, 0.1]
     [solver.options]                 # passed to the backend untouched
 
 The constraint rows can instead be listed, by kind, with their options (then none of the
@@ -53,6 +65,7 @@ The switches map onto exactly these rows: ``velocity_limits`` -> ``joint_velocit
 (actuated), ``position_limits`` -> ``joint_position`` (actuated, ``margin = limit_margin``),
 ``passive_limits`` -> ``joint_velocity`` + ``joint_position`` (passive), ``tip_over`` ->
 ``tip_over`` (``lambda_min``, ``recovery = tip_recovery``). ``qp.rows = []`` lists no row.
+The rows' options have their ranges in their modules (:mod:`hybrid_qp.control.rows`).
 """
 
 from __future__ import annotations
@@ -63,9 +76,11 @@ from typing import Any
 
 import numpy as np
 
-from hybrid_qp.config import Fields, read_toml, resolve_named_file
+from hybrid_qp.config import Fields, is_path_spec, read_toml, resolve_named_file, resolve_relative
 from hybrid_qp.control.base import formulation_names
 from hybrid_qp.control.rows import (
+    MAX_LIMIT_MARGIN,
+    MAX_RECOVERY,
     ConstraintRow,
     JointPositionRow,
     JointVelocityRow,
@@ -86,6 +101,19 @@ __all__ = [
 
 FORMULATIONS_DIR = Path(__file__).resolve().parents[2] / "formulations"
 
+
+MAX_RATE_GAIN = 1e3
+"""Largest feedback and null-space gain [1/s]."""
+MAX_WEIGHT = 1e6
+"""Largest objective or QP weight (``k_to``, ``K_act``, ``weight``, ``slack_weight``)."""
+MAX_DAMPING = 100.0
+"""Largest pseudo-inverse damping ``mu`` [units of A]."""
+MIN_FREE_BOUND, MAX_FREE_BOUND = 1.0, 1e6
+"""Range of ``qp.free_bound`` [rad/s or m/s]: below a joint's speed every step would fail."""
+MIN_PRIMAL_TOL, MAX_PRIMAL_TOL = 1e-14, 1e-1
+"""Range of ``solver.primal_tol``."""
+PARTITION_NAMES = ("default", "paper")
+"""The shipped partitions a formulation names without a path."""
 
 #: The ``[qp]`` switches that stand for constraint rows (module docstring).
 ROW_SWITCHES = ("position_limits", "velocity_limits", "passive_limits", "tip_over",
@@ -195,28 +223,31 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
             ``qp.rows``, unknown keys, ...).
     """
     f = Fields(data, source, "", FormulationError)
-    name = f.str("name", Path(str(source)).stem)
+    name = f.name("name", Path(str(source)).stem)
+    f.text("description")
     kind = f.str("formulation", choices=formulation_names())
-    partitions = f.str("partitions", "default")
+    partitions = _partitions_spec(f, Path(str(source)).parent if str(source) != "<dict>"
+                                  else None)
     g = f.table("gains", {})
-    kappa = g.float("kappa", 2.0, min=0.0)
-    k_ns = g.float("null_space", 1.0, min=0.0)
+    kappa = g.float("kappa", 2.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
+    k_ns = g.float("null_space", 1.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
     g.check_unknown(["kappa", "null_space"])
     o = f.table("objective", {})
-    k_to = o.float("k_to", 1.0, min=0.0)
+    k_to = o.float("k_to", 1.0, min=0.0, max=MAX_WEIGHT)
     K_raw = o.data.get("K_act", 1.0)
     if isinstance(K_raw, bool) or not isinstance(K_raw, (int, float, list)):
         raise o.fail("K_act", f"expected a number, a list or a matrix, got {K_raw!r}", K_raw)
     if isinstance(K_raw, (int, float)):
-        K_act: Any = o.float("K_act", 1.0, min=0.0)
+        K_act: Any = o.float("K_act", 1.0, min=0.0, max=MAX_WEIGHT)
     elif K_raw and isinstance(K_raw[0], list):
         n = len(K_raw)
-        K_act = tuple(tuple(r) for r in o.matrix("K_act", (n, n)))
+        K_act = tuple(tuple(r) for r in o.matrix("K_act", (n, n), min=-MAX_WEIGHT,
+                                                 max=MAX_WEIGHT))
     else:
-        K_act = tuple(o.vector("K_act", min=0.0))
+        K_act = tuple(o.vector("K_act", min=0.0, max=MAX_WEIGHT))
     o.check_unknown(["k_to", "K_act"])
     p = f.table("pinv", {})
-    damping = p.float("damping", 0.0, min=0.0)
+    damping = p.float("damping", 0.0, min=0.0, max=MAX_DAMPING)
     unk = p.str("unknown_estimate", "previous", choices=("previous", "current"))
     p.check_unknown(["damping", "unknown_estimate"])
     q = f.table("qp", {})
@@ -228,25 +259,27 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
                              "in qp.rows instead", q.data[key])
         rows = tuple(row_from_table(r) for r in q.tables("rows"))
     qp = QPConfig(
-        weight=q.float("weight", 1.0, min=0.0, strict_min=True),
+        weight=q.float("weight", 1.0, min=0.0, strict_min=True, max=MAX_WEIGHT),
         desired_slack=q.bool("desired_slack", True),
-        slack_weight=q.float("slack_weight", 1e3, min=0.0, strict_min=True),
-        slack_regularization=q.float("slack_regularization", 1e-4, min=0.0, strict_min=True),
+        slack_weight=q.float("slack_weight", 1e3, min=0.0, strict_min=True, max=MAX_WEIGHT),
+        slack_regularization=q.float("slack_regularization", 1e-4, min=1e-12, max=1.0),
         position_limits=q.bool("position_limits", True),
         velocity_limits=q.bool("velocity_limits", True),
         passive_limits=q.bool("passive_limits", True),
         tip_over=q.bool("tip_over", True),
         lambda_min=q.float("lambda_min", 0.02, min=-1.0, max=1.0),
-        tip_recovery=q.float("tip_recovery", 2.0, min=0.0),
-        limit_margin=q.float("limit_margin", 0.0, min=0.0),
-        free_bound=q.float("free_bound", 100.0, min=0.0, strict_min=True),
+        tip_recovery=q.float("tip_recovery", 2.0, min=0.0, max=MAX_RECOVERY, unit="1/s"),
+        limit_margin=q.float("limit_margin", 0.0, min=0.0, max=MAX_LIMIT_MARGIN,
+                             unit="rad or m"),
+        free_bound=q.float("free_bound", 100.0, min=MIN_FREE_BOUND, max=MAX_FREE_BOUND,
+                           unit="rad/s or m/s"),
         rows=rows)
     q.check_unknown(["weight", "desired_slack", "slack_weight", "slack_regularization",
                      "free_bound", "rows", *ROW_SWITCHES])
     s = f.table("solver", {})
     solver = s.str("name", "qpsolvers:daqp")
     fallback = s.str("fallback", "pinv", choices=("pinv", "stop"))
-    primal_tol = s.float("primal_tol", 1e-6, min=0.0, strict_min=True)
+    primal_tol = s.float("primal_tol", 1e-6, min=MIN_PRIMAL_TOL, max=MAX_PRIMAL_TOL)
     options = s.table("options", {}).data
     s.check_unknown(["name", "fallback", "options", "primal_tol"])
     if kind == "qp" and check_solver:
@@ -263,6 +296,17 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
                              unknown_estimate=unk, qp=qp, solver=solver,
                              solver_options=dict(options), primal_tol=primal_tol,
                              fallback=fallback, source=str(source))
+
+
+def _partitions_spec(f: Fields, base_dir: Path | None) -> str:
+    """``partitions``: a shipped name, or a path made absolute against ``base_dir``."""
+    spec = f.str("partitions", "default")
+    if spec in PARTITION_NAMES:
+        return spec
+    if not is_path_spec(spec):
+        raise f.fail("partitions", f"expected {' or '.join(map(repr, PARTITION_NAMES))} or a "
+                     f"path to a partitions .toml file, got {spec!r}", spec)
+    return resolve_relative(spec, base_dir)
 
 
 def formulation_path(name_or_path: str | Path) -> Path:

@@ -23,6 +23,19 @@ Conventions (owned here, used everywhere):
 A limb may name a ``template``: a table under ``[templates.NAME]`` holding ``joints`` and
 ``end``, so that identical legs are written once.
 
+Ranges (in the file's units; one turn is 360 deg or 2 pi rad; a value outside is rejected
+naming the file, the field, the value and the range):
+
+* ``name`` (robot, limbs, joints): a name, letters, digits, ``_``, ``-``, ``.``; at most
+  128 characters;
+* lengths (``dh`` d and a, every ``xyz``, ``com``, ``body.size``, ``end.radius``):
+  ``|x| <= MAX_LENGTH = 10`` m (sizes and radii >= 0, wheel radii > 0);
+* angles (``dh`` theta and alpha, every ``rpy``): within one turn of 0;
+* joint ``lower``, ``upper``, ``q0``: within two turns of 0 (revolute) or ``|x| <= 10`` m
+  (prismatic); ``velocity``: (0, 10 turns/s] (revolute) or (0, 10] m/s (prismatic);
+* ``mass``: [0, MAX_LINK_MASS = 1e3] kg per link, body (0, MAX_BODY_MASS = 1e4] kg;
+* ``[notes]``: texts of at most 10000 characters.
+
 Robot-level choices that generic code would otherwise hard-code (all optional):
 
 * ``gait_order``: the legs in crawl swing order, the default of a scenario's ``gait.order``
@@ -41,7 +54,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
-from hybrid_qp.config import Fields, read_toml, resolve_named_file
+from hybrid_qp.config import Fields, check_name, range_violation, read_toml, resolve_named_file
 from hybrid_qp.exceptions import DescriptionError
 
 __all__ = [
@@ -70,6 +83,16 @@ JOINT_ROLES: tuple[str, ...] = ("active", "passive", "wheel", "locked")
 END_KINDS: tuple[str, ...] = ("wheel", "foot", "lockable_wheel", "hand")
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
+MAX_LENGTH = 10.0
+"""Largest length or offset in a description [m]."""
+MAX_LINK_MASS = 1e3
+"""Largest mass of one link [kg]."""
+MAX_BODY_MASS = 1e4
+"""Largest body mass [kg]."""
+MAX_PRISMATIC = 10.0
+"""Largest ``|lower|``, ``|upper|``, ``|q0|`` [m] and velocity [m/s] of a prismatic joint."""
+MAX_TURNS, MAX_TURNS_PER_S = 2.0, 10.0
+"""Largest revolute limit or ``q0`` [turns], and velocity [turns/s]."""
 
 
 @dataclass(frozen=True)
@@ -224,9 +247,44 @@ def _check_name(f: Fields, name: str) -> None:
     """Limb and joint names become ``"<limb>/<joint>"`` frame names, URDF and C names."""
     if not name:
         raise f.fail("name", "must not be empty", name)
+    check_name(name, f.source, f._f("name"), f.error)
     if not _NAME_RE.fullmatch(name):
         raise f.fail("name", f"invalid name {name!r}: use only letters, digits, '_', '-' "
                      "and '.' (no '/' or spaces)", name)
+
+
+def _turn(scale: float) -> float:
+    """One turn in the file's angle unit (``scale``: radians per unit)."""
+    return 360.0 if scale != 1.0 else 2.0 * math.pi
+
+
+def _unit(scale: float) -> str:
+    return "deg" if scale != 1.0 else "rad"
+
+
+def _dh_row(f: Fields, scale: float) -> DHRow:
+    """``dh = [theta, d, a, alpha]``: angles within one turn, lengths within MAX_LENGTH."""
+    row = f.vector("dh", length=4)
+    for k, bound, unit in ((0, _turn(scale), _unit(scale)), (1, MAX_LENGTH, "m"),
+                           (2, MAX_LENGTH, "m"), (3, _turn(scale), _unit(scale))):
+        bad = range_violation(row[k], -bound, bound, unit=unit)
+        if bad:
+            raise f.fail(f"dh[{k}]", bad, row[k])
+    return DHRow(theta=row[0] * scale, d=row[1], a=row[2], alpha=row[3] * scale)
+
+
+def _lengths(f: Fields, key: str, default: list[float] | None = None
+             ) -> tuple[float, float, float]:
+    """A 3-vector of lengths in [-MAX_LENGTH, MAX_LENGTH] m."""
+    v = f.vector(key, default, length=3, min=-MAX_LENGTH, max=MAX_LENGTH, unit="m")
+    return (v[0], v[1], v[2])
+
+
+def _angles(f: Fields, key: str, scale: float) -> tuple[float, float, float]:
+    """An ``rpy`` 3-vector within one turn, converted to [rad]."""
+    t = _turn(scale)
+    v = f.vector(key, [0.0, 0.0, 0.0], length=3, min=-t, max=t, unit=_unit(scale))
+    return (v[0] * scale, v[1] * scale, v[2] * scale)
 
 
 def _parse_joint(f: Fields, scale: float, names: set[str]) -> Joint:
@@ -237,29 +295,33 @@ def _parse_joint(f: Fields, scale: float, names: set[str]) -> Joint:
     names.add(name)
     jtype = f.str("type", "revolute", choices=JOINT_TYPES)
     role = f.str("role", choices=JOINT_ROLES)
-    row = f.vector("dh", length=4)
-    dh = DHRow(theta=row[0] * scale, d=row[1], a=row[2], alpha=row[3] * scale)
+    dh = _dh_row(f, scale)
     lin_scale = scale if jtype == "revolute" else 1.0
+    travel = MAX_TURNS * _turn(scale) if jtype == "revolute" else MAX_PRISMATIC
+    speed = MAX_TURNS_PER_S * _turn(scale) if jtype == "revolute" else MAX_PRISMATIC
+    unit = _unit(scale) if jtype == "revolute" else "m"
     unbounded = role == "wheel"
     if unbounded and not f.has("lower") and not f.has("upper"):
         lower, upper = -math.inf, math.inf
     else:
-        lower = f.float("lower") * lin_scale
-        upper = f.float("upper") * lin_scale
+        lower = f.float("lower", min=-travel, max=travel, unit=unit) * lin_scale
+        upper = f.float("upper", min=-travel, max=travel, unit=unit) * lin_scale
     def in_file_unit(v: float) -> str:  # messages quote values as written in the file
         return f"{v / lin_scale:g}"
 
     if lower > upper:
         raise f.fail("lower", f"lower limit {in_file_unit(lower)} > upper limit "
                      f"{in_file_unit(upper)}", f.data["lower"])
-    velocity = f.float("velocity", min=0.0, strict_min=True) * lin_scale
+    velocity = f.float("velocity", min=0.0, strict_min=True, max=speed,
+                       unit=f"{unit}/s") * lin_scale
     default_q0 = 0.5 * (lower + upper) if math.isfinite(lower) and math.isfinite(upper) else 0.0
-    q0 = f.float("q0") * lin_scale if f.has("q0") else default_q0
+    q0 = (f.float("q0", min=-travel, max=travel, unit=unit) * lin_scale if f.has("q0")
+          else default_q0)
     if not lower <= q0 <= upper:
         raise f.fail("q0", f"nominal value {in_file_unit(q0)} outside [{in_file_unit(lower)}, "
                      f"{in_file_unit(upper)}]", f.data.get("q0"))
-    mass = f.float("mass", 0.0, min=0.0)
-    com = tuple(f.vector("com", [0.0, 0.0, 0.0], length=3))
+    mass = f.float("mass", 0.0, min=0.0, max=MAX_LINK_MASS, unit="kg")
+    com = _lengths(f, "com", [0.0, 0.0, 0.0])
     f.check_unknown(["name", "type", "role", "dh", "lower", "upper", "velocity", "q0",
                      "mass", "com"])
     return Joint(name, jtype, role, dh, lower, upper, velocity, q0, mass, com)  # type: ignore[arg-type]
@@ -269,11 +331,11 @@ def _parse_end(f: Fields, scale: float, limb_kind: str) -> LegEnd:
     kinds = ("hand",) if limb_kind == "arm" else ("wheel", "foot", "lockable_wheel")
     kind = f.str("kind", choices=kinds)
     if kind in ("wheel", "lockable_wheel"):
-        radius = f.float("radius", min=0.0, strict_min=True)
+        radius = f.float("radius", min=0.0, strict_min=True, max=MAX_LENGTH, unit="m")
     else:
-        radius = f.float("radius", 0.0, min=0.0)
-    xyz = tuple(f.vector("xyz", [0.0, 0.0, 0.0], length=3))
-    rpy = tuple(v * scale for v in f.vector("rpy", [0.0, 0.0, 0.0], length=3))
+        radius = f.float("radius", 0.0, min=0.0, max=MAX_LENGTH, unit="m")
+    xyz = _lengths(f, "xyz", [0.0, 0.0, 0.0])
+    rpy = _angles(f, "rpy", scale)
     f.check_unknown(["kind", "radius", "xyz", "rpy"])
     return LegEnd(kind, radius, xyz, rpy)  # type: ignore[arg-type]
 
@@ -286,8 +348,8 @@ def _parse_limb(f: Fields, scale: float, templates: dict[str, Any], names: set[s
     names.add(name)
     kind = f.str("kind", choices=("leg", "arm"))
     mount = f.table("mount", {})
-    mount_xyz = tuple(mount.vector("xyz", length=3))
-    mount_rpy = tuple(v * scale for v in mount.vector("rpy", [0.0, 0.0, 0.0], length=3))
+    mount_xyz = _lengths(mount, "xyz")
+    mount_rpy = _angles(mount, "rpy", scale)
     mount.check_unknown(["xyz", "rpy"])
     src: Fields = f
     if f.has("template"):
@@ -332,14 +394,15 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
         DescriptionError: naming the file and field of the first problem found.
     """
     f = Fields(data, source, "", DescriptionError)
-    name = f.str("name")
+    name = f.name("name")
     unit = f.str("angle_unit", "rad", choices=("rad", "deg"))
     scale = math.pi / 180.0 if unit == "deg" else 1.0
     f.str("dh_convention", "standard", choices=("standard",))  # validated; only one exists
     b = f.table("body")
-    body = Body(mass=b.float("mass", min=0.0, strict_min=True),
-                com=tuple(b.vector("com", [0.0, 0.0, 0.0], length=3)),  # type: ignore[arg-type]
-                size=tuple(b.vector("size", length=3, min=0.0)))  # type: ignore[arg-type]
+    body = Body(mass=b.float("mass", min=0.0, strict_min=True, max=MAX_BODY_MASS, unit="kg"),
+                com=_lengths(b, "com", [0.0, 0.0, 0.0]),
+                size=tuple(b.vector("size", length=3, min=0.0, max=MAX_LENGTH,  # type: ignore[arg-type]
+                                    unit="m")))
     b.check_unknown(["mass", "com", "size"])
     templates = f.table("templates", {}).data
     lnames: set[str] = set()
@@ -353,7 +416,8 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
     figures = FigureLegs(**{key: _check_leg(fig, key, fig.str(key, legs[-1]), legs)
                             for key in keys})
     fig.check_unknown(keys)
-    notes = f.table("notes", {}).data
+    nf = f.table("notes", {})
+    notes = {key: nf.text(key) for key in nf.data}
     f.check_unknown(["name", "angle_unit", "dh_convention", "body", "templates", "limbs",
                      "gait_order", "figures", "notes"])
     return RobotDescription(name, body, limbs, gait_order, figures, str(source), dict(notes))

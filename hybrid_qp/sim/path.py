@@ -14,7 +14,10 @@ Conventions (owned here):
 * The paper's run: ``r = 2.5 m`` in ``400 s``, i.e. ``2 pi 2.5 / 400 = 0.0393 m/s`` (the
   printed "2.35 m/s" is a misprint; see READING_NOTES.md).
 * ``[path]`` TOML tables are read by :func:`path_from_config`; ``start_angle`` is in
-  radians unless the table says ``angle_unit = "deg"``.
+  radians unless the table says ``angle_unit = "deg"``. Ranges: ``radius`` (0, 1e3] m
+  (:data:`MAX_RADIUS`), ``period`` (0, 1e6] s (:data:`MAX_PERIOD`), ``center`` entries
+  ``|.| <= 1e4`` m (:data:`MAX_COORD`), ``direction`` +1 or -1, ``start_angle``
+  [-2 pi, 2 pi] rad ([-360, 360] deg).
 """
 
 from __future__ import annotations
@@ -29,9 +32,16 @@ from numpy.typing import ArrayLike, NDArray
 from hybrid_qp.config import Fields
 from hybrid_qp.exceptions import ScenarioError
 
-__all__ = ["CirclePath", "path_from_config", "PATH_KINDS", "wrap_angle"]
+__all__ = ["CirclePath", "path_from_config", "PATH_KINDS", "MAX_COORD", "MAX_PERIOD",
+           "MAX_RADIUS", "wrap_angle"]
 
 PATH_KINDS: tuple[str, ...] = ("circle",)
+MAX_RADIUS = 1e3
+"""Largest path radius [m]."""
+MAX_PERIOD = 1e6
+"""Longest lap period [s] (the paper's: 400 s)."""
+MAX_COORD = 1e4
+"""Largest ``|x|``, ``|y|`` of the circle centre [m]."""
 FloatOrArray = float | NDArray[np.float64]
 
 
@@ -298,13 +308,16 @@ def path_from_config(fields: Fields) -> CirclePath:
     f.str("kind", "circle", choices=PATH_KINDS)
     scale = math.pi / 180.0 if f.str("angle_unit", "rad", choices=("rad", "deg")) == "deg" \
         else 1.0
-    radius = f.float("radius", 2.5, min=0.0, strict_min=True)
-    period = f.float("period", 400.0, min=0.0, strict_min=True)
-    center: Sequence[float] = f.vector("center", [0.0, 0.0], length=2)
+    radius = f.float("radius", 2.5, min=0.0, strict_min=True, max=MAX_RADIUS, unit="m")
+    period = f.float("period", 400.0, min=0.0, strict_min=True, max=MAX_PERIOD, unit="s")
+    center: Sequence[float] = f.vector("center", [0.0, 0.0], length=2, min=-MAX_COORD,
+                                       max=MAX_COORD, unit="m")
     direction = f.int("direction", 1)
     if direction not in (1, -1):
         raise f.fail("direction", f"must be 1 (counter-clockwise) or -1 (clockwise), got "
                      f"{direction!r}", direction)
-    start = f.float("start_angle", -math.pi / 2.0 / scale) * scale
+    turn = 360.0 if scale != 1.0 else 2.0 * math.pi   # one turn, in the table's unit
+    start = f.float("start_angle", -math.pi / 2.0 / scale, min=-turn, max=turn,
+                    unit="deg" if scale != 1.0 else "rad") * scale
     f.check_unknown()
     return CirclePath((center[0], center[1]), radius, period, start, direction)

@@ -23,14 +23,13 @@ from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.exceptions import ScenarioError
 from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
 from hybrid_qp.progress import ProgressBar
-from hybrid_qp.robot.description import load_description
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
 from hybrid_qp.sim.plant import Plant, PlantOptions, PlantState
 from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
-from hybrid_qp.sim.scenario import Scenario, load_scenario
+from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
 __all__ = ["RunSummary", "Simulation", "run", "resolve_partitions"]
@@ -70,7 +69,7 @@ class Simulation:
     def __init__(self, scenario: Scenario, formulation: FormulationConfig) -> None:
         self.scenario = scenario
         self.formulation = formulation
-        self.model = KinematicsModel(load_description(scenario.robot))
+        self.model = KinematicsModel(load_scenario_robot(scenario.robot, scenario.source))
         self.partitions = resolve_partitions(formulation.partitions, scenario.robot, self.model)
         for part in self.partitions:  # K_act's size is checked before any run starts
             formulation.K_matrix(part.n_a)
@@ -80,6 +79,17 @@ class Simulation:
                 raise ScenarioError(f"gait order names {lg!r}, not a leg of {scenario.robot}; "
                                     "legs: " + ", ".join(legs), scenario.source,
                                     f"gait.order[{k}]", lg)
+        stuck = scenario.faults.stuck_joint
+        if stuck is not None and stuck not in self.model.joint_names:
+            raise ScenarioError(f"unknown joint {stuck!r} of robot {scenario.robot!r}; joints: "
+                                + ", ".join(self.model.joint_names), scenario.source,
+                                "faults.stuck_joint.joint", stuck)
+        sw = scenario.switching  # every mode/phase the run can reach has a partition
+        modes = ("rolling", "walking") if sw.enabled else (sw.initial_mode,)
+        reach = [("rolling", "rolling")] if "rolling" in modes else []
+        if "walking" in modes:
+            reach += [("walking", lg) for lg in scenario.gait.order] + [("walking", "none")]
+        self.partitions.require(reach, f"the gait of scenario {scenario.source}")
         self.controller: Controller = make_controller(self.model, formulation)
         self.fault_rng = np.random.default_rng(scenario.faults.seed + 7)
         self.controller = inject_solver_faults(self.controller, scenario.faults, self.fault_rng)

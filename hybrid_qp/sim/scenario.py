@@ -1,26 +1,42 @@
 """Scenario files: robot, path, terrain, gait, mode switching, faults, duration.
 
-Layout (``benchmarks/scenarios/*.toml``)::
+Layout (``benchmarks/scenarios/*.toml``) and the range of every field (``[a, b]``
+inclusive, ``(a, b)`` exclusive; a value outside is rejected naming the file, the field, the
+value and the range)::
 
-    name = "paper_circle"
-    robot = "silo4"
-    duration = 400.0          # [s]
-    dt = 0.01                 # control period [s]
-    initial_mode = "rolling"
-    [path]       kind = "circle", radius, period, center, direction, start_angle  (sim/path.py)
+    name = "paper_circle"     # a name (hybrid_qp.config): no separators, '..' or NUL
+    description = "..."       # optional text, at most 10000 characters
+    robot = "silo4"           # a shipped robot or a path (relative: to this file)
+    duration = 400.0          # [s], a whole multiple of dt (1e-9 relative), >= 1 step,
+                              # at most MAX_STEPS = 1e7 steps (planned_steps)
+    dt = 0.01                 # control period [s], [1e-5, 1]
+    initial_mode = "rolling"  # "rolling" | "walking"
+    [path]       (sim/path.py) kind = "circle", radius (0, 1e3] m, period (0, 1e6] s,
+                 center |x|, |y| <= 1e4 m, direction +1 | -1, start_angle [-2 pi, 2 pi]
+                 rad ([-360, 360] with angle_unit = "deg")
     [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid" (registered kinds:
-                 sim/terrain/config.py), map_error
-    [gait]       cycle [s], shift_fraction, com_shift, swing_height [m], order,
-                 lift_margin, max_wait [s], wait_boost (stability-gated lift-off);
-                 order defaults to the robot file's gait_order (robot/description.py)
-    [switching]  criterion = "support_plane" | "body" | "lookahead", a, eps [rad^2]
-                 (or a_deg, eps_deg in [0, 90] deg: a = radians(a_deg)^2), lookahead [m],
-                 lookahead_threshold [m], enabled
-    [reference]  k_lat [1/m], body_height [m]
-    [faults]     imu_noise_deg, wheel_slip (fraction of rotation lost), wheel_slip_noise,
-                 seed, [faults.stuck_joint] joint = "leg2/knee", start, end [s],
-                 [faults.solver] rate (probability per step), kind = "fail" | "nan" |
-                 "max_iter", seed
+                 sim/terrain/config.py, whose modules give their ranges), map_error
+    [gait]       cycle (0, 600] s, shift_fraction [0, 0.9], com_shift [0, 1],
+                 swing_height [0, 1] m (0: a semicircle), order (legs of the robot),
+                 lift_margin [-1, 1], max_wait [0, 600] s, wait_boost [0, 2]
+                 (stability-gated lift-off); order defaults to the robot file's
+                 gait_order (robot/description.py)
+    [switching]  criterion = "support_plane" | "body" | "lookahead", a [0, (pi/2)^2]
+                 rad^2, eps [0, a] rad^2 (or a_deg, eps_deg in [0, 90] deg: a =
+                 radians(a_deg)^2), lookahead [0, 100] m, lookahead_threshold [0, 10] m,
+                 enabled
+    [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot's nominal
+                 height at q0)
+    [faults]     imu_noise_deg [0, 45] deg, wheel_slip [0, 1) (fraction of rotation lost),
+                 wheel_slip_noise [0, 1], seed [0, 2^32 - 1],
+                 [faults.stuck_joint] joint = "leg2/knee" (a joint of the robot),
+                 start, end [0, 1e7] s (end >= start),
+                 [faults.solver] rate [0, 1] (probability per step), kind = "fail" |
+                 "nan" | "max_iter", seed [0, 2^32 - 1] (accepted; the draws use the
+                 generator of faults.seed)
+
+The robot is loaded with the scenario, so an unknown robot, a gait order naming a leg it
+does not have or an unknown stuck joint is reported against this file.
 """
 
 from __future__ import annotations
@@ -30,20 +46,41 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hybrid_qp.config import Fields, read_toml, resolve_named_file
+from hybrid_qp.config import (
+    Fields,
+    bare_message,
+    check_name,
+    is_path_spec,
+    read_toml,
+    resolve_named_file,
+    resolve_relative,
+)
 from hybrid_qp.control.base import FAULT_KINDS
-from hybrid_qp.exceptions import HybridQPError, ScenarioError
-from hybrid_qp.robot.description import load_description, read_gait_order
+from hybrid_qp.exceptions import ConfigError, ScenarioError
+from hybrid_qp.robot.description import RobotDescription, load_description, read_gait_order
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
 from hybrid_qp.sim.path import CirclePath, path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 
-__all__ = ["Scenario", "FaultConfig", "load_scenario", "parse_scenario", "scenario_path",
-           "SCENARIOS_DIR"]
+__all__ = ["Scenario", "FaultConfig", "load_scenario", "load_scenario_robot", "parse_scenario",
+           "planned_steps",
+           "scenario_path", "SCENARIOS_DIR", "MAX_STEPS", "MIN_DT", "MAX_DT"]
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "scenarios"
 MAX_SWITCH_ANGLE_DEG = 90.0
 """Largest ``switching.a_deg`` / ``eps_deg`` [deg]: a body tilt beyond 90 deg is not a tilt."""
+MIN_DT, MAX_DT = 1e-5, 1.0
+"""Range of the control period ``dt`` [s]."""
+MAX_STEPS = 10**7
+"""Most control steps a run may plan (its rows are kept in memory by the metrics)."""
+MAX_TIME = 1e7
+"""Largest time [s] a fault window may name (MAX_STEPS steps of the largest dt)."""
+MAX_SEED = 2**32 - 1
+"""Largest random seed."""
+MAX_CYCLE = 600.0
+"""Longest gait cycle and lift-off wait [s]."""
+DURATION_TOLERANCE = 1e-9
+"""Relative tolerance of ``duration / dt`` to a whole number of steps."""
 
 
 @dataclass(frozen=True)
@@ -83,94 +120,174 @@ class Scenario:
     source: str = "<dict>"
 
 
+def planned_steps(duration: float, dt: float, source: str | Path, field: str) -> int:
+    """The number of control steps of a run of ``duration`` [s] at period ``dt`` [s].
+
+    ``duration`` must be a finite number > 0, a whole multiple of ``dt`` (within
+    :data:`DURATION_TOLERANCE` relative), at least one step and at most :data:`MAX_STEPS`.
+
+    Args:
+        duration: The run's duration [s] (from a file or the command line).
+        dt: The control period [s] (already validated).
+        source, field: Where ``duration`` came from, for the message (``"<cli>"``,
+            ``"--duration"`` for the command line).
+
+    Raises:
+        ScenarioError: naming ``source``, ``field``, the value and the accepted range.
+    """
+    def fail(message: str) -> ScenarioError:
+        return ScenarioError(message, source, field, duration)
+
+    if isinstance(duration, bool) or not isinstance(duration, (int, float)):
+        raise fail(f"expected a number [s], got {duration!r}")
+    duration = float(duration)
+    if not math.isfinite(duration):
+        raise fail(f"must be finite, got {duration!r}")
+    if duration <= 0.0:
+        raise fail(f"must be > 0, got {duration!r} (a whole multiple of dt = {dt!r} s, "
+                   f"1 to {MAX_STEPS} steps)")
+    ratio = duration / dt
+    if ratio > MAX_STEPS + 0.5:
+        raise fail(f"plans {ratio:.4g} steps of dt = {dt!r} s; at most {MAX_STEPS} "
+                   f"(range [{dt!r}, {MAX_STEPS * dt!r}] s)")
+    n = round(ratio)
+    if n < 1:
+        raise fail(f"must be at least one control period dt = {dt!r} s, got {duration!r}")
+    if abs(ratio - n) > DURATION_TOLERANCE * n:
+        lo, hi = math.floor(ratio), math.ceil(ratio)
+        raise fail(f"must be a whole multiple of dt = {dt!r} s, got {duration!r} "
+                   f"({ratio:.6g} steps; e.g. {max(lo, 1) * dt:.10g} or {hi * dt:.10g})")
+    return n
+
+
 def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scenario:
-    """Validate a scenario table. Raises ScenarioError / TerrainError naming the field."""
+    """Validate a scenario table (ranges in the module docstring).
+
+    Raises:
+        ScenarioError / TerrainError: naming the file, the field, the value and the range.
+    """
     f = Fields(data, source, "", ScenarioError)
-    base_dir = Path(str(source)).parent if str(source) != "<dict>" else Path(".")
-    name = f.str("name", Path(str(source)).stem)
-    robot = f.str("robot", "silo4")
-    duration = f.float("duration", min=0.0, strict_min=True)
-    dt = f.float("dt", 0.01, min=0.0, strict_min=True, max=1.0)
+    in_file = str(source) != "<dict>"
+    base_dir = Path(str(source)).parent if in_file else Path(".")
+    name = f.name("name", Path(str(source)).stem)
+    f.text("description")
+    robot = _robot_spec(f, base_dir if in_file else None)
+    desc = load_scenario_robot(robot, f.source)
+    dt = f.float("dt", 0.01, min=MIN_DT, max=MAX_DT, unit="s")
+    duration = f.float("duration")
+    planned_steps(duration, dt, f.source, "duration")
     initial = f.str("initial_mode", "rolling", choices=("rolling", "walking"))
     path = path_from_config(f.table("path", {"kind": "circle"}))
     tf = f.table("terrain", {"kind": "flat"})
     maps = terrain_maps_from_config(tf, base_dir)
     g = f.table("gait", {})
-    order = read_gait_order(g, "order", None if g.has("order") else _robot_gait_order(f, robot))
-    swing_h = g.float("swing_height", 0.0, min=0.0)
-    gait = GaitConfig(order=order, cycle=g.float("cycle", 3.5, min=0.0, strict_min=True),
+    legs = [lb.name for lb in desc.legs]
+    order = read_gait_order(g, "order", desc.gait_order, legs)
+    swing_h = g.float("swing_height", 0.0, min=0.0, max=1.0, unit="m")
+    gait = GaitConfig(order=order,
+                      cycle=g.float("cycle", 3.5, min=0.0, strict_min=True, max=MAX_CYCLE,
+                                    unit="s"),
                       shift_fraction=g.float("shift_fraction", 0.5, min=0.0, max=0.9),
                       com_shift=g.float("com_shift", 0.3, min=0.0, max=1.0),
                       swing_height=swing_h if swing_h > 0 else None,
                       lift_margin=g.float("lift_margin", 0.05, min=-1.0, max=1.0),
-                      max_wait=g.float("max_wait", 1.75, min=0.0),
+                      max_wait=g.float("max_wait", 1.75, min=0.0, max=MAX_CYCLE, unit="s"),
                       wait_boost=g.float("wait_boost", 0.8, min=0.0, max=2.0))
     g.check_unknown(["order", "cycle", "shift_fraction", "com_shift", "swing_height",
                      "lift_margin", "max_wait", "wait_boost"])
     s = f.table("switching", {})
+    max_a = math.radians(MAX_SWITCH_ANGLE_DEG) ** 2
     if s.has("a_deg"):
-        a = math.radians(s.float("a_deg", min=0.0, max=MAX_SWITCH_ANGLE_DEG)) ** 2
+        a = math.radians(s.float("a_deg", min=0.0, max=MAX_SWITCH_ANGLE_DEG, unit="deg")) ** 2
     else:
-        a = s.float("a", math.radians(4.0) ** 2, min=0.0)
+        a = s.float("a", math.radians(4.0) ** 2, min=0.0, max=max_a, unit="rad^2")
     if s.has("eps_deg"):
-        eps = math.radians(s.float("eps_deg", min=0.0, max=MAX_SWITCH_ANGLE_DEG)) ** 2
+        eps = math.radians(s.float("eps_deg", min=0.0, max=MAX_SWITCH_ANGLE_DEG,
+                                   unit="deg")) ** 2
     else:
-        eps = s.float("eps", 0.3 * a, min=0.0)
+        eps = s.float("eps", 0.3 * a, min=0.0, max=max_a, unit="rad^2")
     if eps > a:
         raise s.fail("eps", f"the hysteresis half-width eps = {eps!r} exceeds a = {a!r}: "
                      "walking could never end", eps)
     switching = SwitchConfig(a=a, eps=eps,
                              criterion=s.str("criterion", "support_plane",
                                              choices=("support_plane", "body", "lookahead")),
-                             lookahead=s.float("lookahead", 0.6, min=0.0),
-                             lookahead_threshold=s.float("lookahead_threshold", 0.04, min=0.0),
+                             lookahead=s.float("lookahead", 0.6, min=0.0, max=100.0, unit="m"),
+                             lookahead_threshold=s.float("lookahead_threshold", 0.04, min=0.0,
+                                                         max=10.0, unit="m"),
                              enabled=s.bool("enabled", True), initial_mode=initial)
     s.check_unknown(["a", "eps", "a_deg", "eps_deg", "criterion", "lookahead",
                      "lookahead_threshold", "enabled"])
     r = f.table("reference", {})
-    k_lat = r.float("k_lat", 5.0, min=0.0)
-    bh = r.float("body_height", 0.0, min=0.0)
+    k_lat = r.float("k_lat", 5.0, min=0.0, max=1e3, unit="1/m")
+    bh = (r.float("body_height", min=0.0, strict_min=True, max=10.0, unit="m")
+          if r.has("body_height") else None)
     r.check_unknown(["k_lat", "body_height"])
-    fl = f.table("faults", {})
+    faults = _faults(f.table("faults", {}), desc)
+    f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
+                     "gait", "switching", "reference", "faults", "description"])
+    return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
+                    terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
+                    k_lat=k_lat, body_height=bh, source=str(source))
+
+
+def _faults(fl: Fields, desc: RobotDescription) -> FaultConfig:
+    """The ``[faults]`` table (ranges in the module docstring)."""
     stuck = fl.table("stuck_joint", {}) if fl.has("stuck_joint") else None
     solver = fl.table("solver", {}) if fl.has("solver") else None
+    joint = stuck.str("joint") if stuck else None
+    if stuck and joint is not None:
+        joints = [f"{lb.name}/{j.name}" for lb in desc.limbs for j in lb.joints]
+        if joint not in joints:
+            raise stuck.fail("joint", f"unknown joint {joint!r} of robot {desc.name!r}; "
+                             "joints: " + ", ".join(joints), joint)
     faults = FaultConfig(
-        imu_noise=math.radians(fl.float("imu_noise_deg", 0.0, min=0.0)),
-        wheel_slip=fl.float("wheel_slip", 0.0, min=0.0, max=1.0),
-        wheel_slip_noise=fl.float("wheel_slip_noise", 0.0, min=0.0),
-        stuck_joint=stuck.str("joint") if stuck else None,
-        stuck_start=stuck.float("start", 0.0, min=0.0) if stuck else 0.0,
-        stuck_end=stuck.float("end", 0.0, min=0.0) if stuck else 0.0,
+        imu_noise=math.radians(fl.float("imu_noise_deg", 0.0, min=0.0, max=45.0, unit="deg")),
+        wheel_slip=fl.float("wheel_slip", 0.0, min=0.0, max=1.0, strict_max=True),
+        wheel_slip_noise=fl.float("wheel_slip_noise", 0.0, min=0.0, max=1.0),
+        stuck_joint=joint,
+        stuck_start=stuck.float("start", 0.0, min=0.0, max=MAX_TIME, unit="s")
+        if stuck else 0.0,
+        stuck_end=stuck.float("end", 0.0, min=0.0, max=MAX_TIME, unit="s") if stuck else 0.0,
         solver_rate=solver.float("rate", 0.0, min=0.0, max=1.0) if solver else 0.0,
         solver_kind=solver.str("kind", "fail", choices=FAULT_KINDS)
         if solver else "fail",
-        seed=fl.int("seed", 0, min=0))
-    if faults.wheel_slip >= 1.0:  # the plant needs a fraction in [0, 1)
-        raise fl.fail("wheel_slip", f"must be < 1 (a fraction in [0, 1)), got "
-                      f"{faults.wheel_slip!r}", faults.wheel_slip)
+        seed=fl.int("seed", 0, min=0, max=MAX_SEED))
     if stuck:
         stuck.check_unknown(["joint", "start", "end"])
         if faults.stuck_end < faults.stuck_start:
             raise stuck.fail("end", f"end {faults.stuck_end!r} < start {faults.stuck_start!r}",
                              faults.stuck_end)
     if solver:
+        solver.int("seed", 0, min=0, max=MAX_SEED)
         solver.check_unknown(["rate", "kind", "seed"])
     fl.check_unknown(["imu_noise_deg", "wheel_slip", "wheel_slip_noise", "stuck_joint",
                       "solver", "seed"])
-    f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
-                     "gait", "switching", "reference", "faults", "description"])
-    return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
-                    terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
-                    k_lat=k_lat, body_height=bh if bh > 0 else None, source=str(source))
+    return faults
 
 
-def _robot_gait_order(f: Fields, robot: str) -> tuple[str, ...]:
-    """The robot file's ``gait_order``, the default of ``gait.order``."""
+def _robot_spec(f: Fields, base_dir: Path | None) -> str:
+    """The ``robot`` field: a name (checked) or a path, made absolute against ``base_dir``."""
+    robot = f.str("robot", "silo4")
+    if not is_path_spec(robot):
+        return check_name(robot, f.source, "robot", ScenarioError)
+    return resolve_relative(robot, base_dir)
+
+
+def load_scenario_robot(robot: str, source: str | Path) -> RobotDescription:
+    """The robot a scenario names (``Scenario.robot``), errors reported against the scenario.
+
+    Raises:
+        ScenarioError: naming the scenario file ``source`` and its field ``robot``: an
+            unknown name (listing the shipped robots), or a robot file that does not load
+            (quoting its own error, which names that file).
+    """
     try:
-        return load_description(robot).gait_order
-    except HybridQPError as exc:
-        raise f.fail("robot", f"cannot load robot {robot!r} for the default gait order "
-                     f"(give gait.order): {exc}", robot) from None
+        return load_description(robot)
+    except ConfigError as exc:
+        # an unknown name is this file's error; a bad robot file's error names that file
+        why = bare_message(exc) if exc.source == "<cli>" else f"cannot load robot: {exc}"
+        raise ScenarioError(why, source, "robot", robot) from None
 
 
 def scenario_path(name_or_path: str | Path) -> Path:

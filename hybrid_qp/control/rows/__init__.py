@@ -21,13 +21,15 @@ from hybrid_qp.control.rows.base import (
     row_from_table,
     row_kinds,
 )
-from hybrid_qp.control.rows.joint_position import JointPositionRow
+from hybrid_qp.control.rows.joint_position import MAX_LIMIT_MARGIN, JointPositionRow
 from hybrid_qp.control.rows.joint_set import JOINT_SETS, JointSetRow
 from hybrid_qp.control.rows.joint_velocity import JointVelocityRow
-from hybrid_qp.control.rows.tip_over import TipOverRow
+from hybrid_qp.control.rows.tip_over import MAX_RECOVERY, TipOverRow
 
 __all__ = [
     "JOINT_SETS",
+    "MAX_LIMIT_MARGIN",
+    "MAX_RECOVERY",
     "Bounds",
     "ConstraintRow",
     "Inequality",

@@ -9,7 +9,8 @@ bound on the side of the measured ``q`` (below ``lower + margin``: the upper one
 after ``joint_velocity``, a joint already beyond a limit moves back at its velocity limit
 (bound rows stack with priority to the earlier row: :mod:`~hybrid_qp.control.rows.base`).
 
-Options: ``joints = "actuated" | "passive"``, ``margin`` [rad or m] (>= 0).
+Options: ``joints = "actuated" | "passive"``, ``margin`` [rad or m] in
+[0, MAX_LIMIT_MARGIN = 1].
 Parameters: ``q``, ``lower``, ``upper`` (n, 1) [rad or m] of the bounded joints, ``dt`` (1, 1)
 the control period [s].
 """
@@ -26,7 +27,10 @@ from hybrid_qp.config import Fields
 from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
 from hybrid_qp.control.rows.joint_set import JointSetRow
 
-__all__ = ["JointPositionRow"]
+__all__ = ["MAX_LIMIT_MARGIN", "JointPositionRow"]
+
+MAX_LIMIT_MARGIN = 1.0
+"""Largest margin [rad or m] inside the position limits (57 deg, 1 m)."""
 
 
 @dataclass(frozen=True)
@@ -37,7 +41,9 @@ class JointPositionRow(JointSetRow):
 
     @classmethod
     def from_options(cls, f: Fields) -> JointPositionRow:
-        return cls(joints=cls.joints_option(f), margin=f.float("margin", 0.0, min=0.0))
+        return cls(joints=cls.joints_option(f),
+                   margin=f.float("margin", 0.0, min=0.0, max=MAX_LIMIT_MARGIN,
+                                  unit="rad or m"))
 
     def numeric(self, ctx: RowContext) -> RowStep:
         cols, joints = self.columns(ctx)

@@ -12,7 +12,7 @@ With ``lambda`` (m,) the per-edge measures of the support polygon of the legs in
 a jump, so the rows stay feasible), as ``G X <= h``: ``-dt D_X X <= lambda - target + dt D_Y
 Y_cmd``. Inactive (no rows) with fewer than three legs in contact: no support polygon.
 
-Options: ``lambda_min`` (in [-1, 1]), ``recovery`` [1/s] (>= 0).
+Options: ``lambda_min`` in [-1, 1], ``recovery`` [1/s] in [0, MAX_RECOVERY = 1e3].
 Parameters: ``lam`` (m, 1), ``D_X`` (m, n_X), ``dlam_Y`` (m, 1) ``= D_Y Y_cmd`` [1/s],
 ``dt`` (1, 1) [s]. Rows are named ``tip_over:edge<k>`` (support order).
 """
@@ -35,7 +35,10 @@ from hybrid_qp.control.rows.base import (
     register_row,
 )
 
-__all__ = ["TipOverRow"]
+__all__ = ["MAX_RECOVERY", "TipOverRow"]
+
+MAX_RECOVERY = 1e3
+"""Largest recovery rate [1/s] of an edge below ``lambda_min``."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,7 @@ class TipOverRow(ConstraintRow):
     @classmethod
     def from_options(cls, f: Fields) -> TipOverRow:
         return cls(lambda_min=f.float("lambda_min", 0.02, min=-1.0, max=1.0),
-                   recovery=f.float("recovery", 2.0, min=0.0))
+                   recovery=f.float("recovery", 2.0, min=0.0, max=MAX_RECOVERY, unit="1/s"))
 
     def numeric(self, ctx: RowContext) -> RowStep:
         obj = ctx.objective

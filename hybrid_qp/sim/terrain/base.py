@@ -8,6 +8,9 @@ Conventions (owned here, followed by every terrain of the package):
 * Inputs are floats or numpy arrays that broadcast together; a scalar input gives a
   ``float`` (a ``(3,)`` normal), an array input an array of the broadcast shape (``(..., 3)``
   normals). :func:`as_xy` and :func:`as_output` implement that rule for subclasses.
+* Ranges of terrain input (``[terrain]`` tables and grid files): heights and base heights
+  ``|h| <= MAX_TERRAIN_HEIGHT = 10`` m, horizontal coordinates and lengths ``|x| <=
+  MAX_TERRAIN_EXTENT = 1e4`` m; each kind's module gives its other ranges.
 """
 
 from __future__ import annotations
@@ -18,7 +21,13 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["FloatOrArray", "Terrain", "TerrainBase", "as_output", "as_xy", "surface_normal"]
+__all__ = ["FloatOrArray", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "Terrain", "TerrainBase",
+           "as_output", "as_xy", "surface_normal"]
+
+MAX_TERRAIN_HEIGHT = 10.0
+"""Largest ``|height|`` [m] of a grid sample or a base height (a robot walks, not climbs)."""
+MAX_TERRAIN_EXTENT = 1e4
+"""Largest ``|x|``, ``|y|`` [m] of a terrain coordinate, and largest terrain length."""
 
 FloatOrArray = float | NDArray[np.float64]
 

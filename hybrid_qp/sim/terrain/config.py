@@ -14,14 +14,21 @@ from pathlib import Path
 
 from hybrid_qp.config import Fields
 from hybrid_qp.exceptions import TerrainError
-from hybrid_qp.sim.terrain.base import Terrain
-from hybrid_qp.sim.terrain.bump_tables import annulus_bumps_from_table, bumps_from_table
+from hybrid_qp.sim.terrain.base import MAX_TERRAIN_EXTENT, Terrain
+from hybrid_qp.sim.terrain.bump_tables import (
+    MAX_SEED,
+    annulus_bumps_from_table,
+    bumps_from_table,
+)
 from hybrid_qp.sim.terrain.error import MAX_MAP_ERROR_MODES, TerrainWithError
 from hybrid_qp.sim.terrain.flat import flat_from_table
 from hybrid_qp.sim.terrain.grid import grid_from_table
 from hybrid_qp.sim.terrain.registry import TERRAIN_FACTORIES, TerrainTable, register_terrain
 
-__all__ = ["TerrainMaps", "terrain_from_config", "terrain_maps_from_config"]
+__all__ = ["MAX_MAP_ERROR", "TerrainMaps", "terrain_from_config", "terrain_maps_from_config"]
+
+MAX_MAP_ERROR = 1.0
+"""Largest map-error amplitude [m]."""
 
 register_terrain("flat", flat_from_table)
 register_terrain("bumps", bumps_from_table)
@@ -61,8 +68,9 @@ def terrain_maps_from_config(fields: Fields, base_dir: str | Path) -> TerrainMap
       (:mod:`~hybrid_qp.sim.terrain.bump_tables`), ``"grid"``
       (:mod:`~hybrid_qp.sim.terrain.grid`); each module's docstring lists its keys.
     * ``map_error`` (optional, any kind): a number ``A`` [m], or a table ``{amplitude,
-      seed = 0, wavelength = 1.0, n_modes = 4}`` (``n_modes <= MAX_MAP_ERROR_MODES``): the
-      controller's map is then :class:`TerrainWithError`.
+      seed = 0, wavelength = 1.0, n_modes = 4}``: the controller's map is then
+      :class:`TerrainWithError`. Ranges: ``amplitude`` [0, MAX_MAP_ERROR = 1] m, ``seed``
+      [0, 2^32 - 1], ``wavelength`` (0, 1e4] m, ``n_modes`` [1, MAX_MAP_ERROR_MODES = 64].
 
     Args:
         fields: The ``[terrain]`` table (e.g. ``scenario_fields.table("terrain")``); it is
@@ -80,13 +88,15 @@ def terrain_maps_from_config(fields: Fields, base_dir: str | Path) -> TerrainMap
     if f.has("map_error"):
         if isinstance(f.data["map_error"], dict):
             m = f.table("map_error")
-            amp = m.float("amplitude", min=0.0)
-            seed = m.int("seed", 0, min=0)
-            wavelength = m.float("wavelength", 1.0, min=0.0, strict_min=True)
+            amp = m.float("amplitude", min=0.0, max=MAX_MAP_ERROR, unit="m")
+            seed = m.int("seed", 0, min=0, max=MAX_SEED)
+            wavelength = m.float("wavelength", 1.0, min=0.0, strict_min=True,
+                                 max=MAX_TERRAIN_EXTENT, unit="m")
             n_modes = m.int("n_modes", 4, min=1, max=MAX_MAP_ERROR_MODES)
             m.check_unknown()
         else:
-            amp, seed, wavelength, n_modes = f.float("map_error", min=0.0), 0, 1.0, 4
+            amp = f.float("map_error", min=0.0, max=MAX_MAP_ERROR, unit="m")
+            seed, wavelength, n_modes = 0, 1.0, 4
         planned = TerrainWithError(true, amp, seed, wavelength=wavelength, n_modes=n_modes)
     f.check_unknown()
     return TerrainMaps(true, planned)

@@ -1,6 +1,6 @@
 """Flat ground: the horizontal plane ``z = z0`` in W, and its ``kind = "flat"`` reader.
 
-TOML keys: ``base`` [m] (default 0).
+TOML keys: ``base`` [m] (default 0), ``|base| <= MAX_TERRAIN_HEIGHT = 10`` m.
 """
 
 from __future__ import annotations
@@ -10,7 +10,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hybrid_qp.sim.terrain.base import FloatOrArray, TerrainBase, as_output, as_xy
+from hybrid_qp.sim.terrain.base import (
+    MAX_TERRAIN_HEIGHT,
+    FloatOrArray,
+    TerrainBase,
+    as_output,
+    as_xy,
+)
 from hybrid_qp.sim.terrain.registry import TerrainTable
 
 __all__ = ["FlatTerrain", "flat_from_table"]
@@ -38,4 +44,5 @@ class FlatTerrain(TerrainBase):
 
 def flat_from_table(table: TerrainTable) -> FlatTerrain:
     """The ``kind = "flat"`` terrain: ``base`` [m] (default 0)."""
-    return FlatTerrain(table.fields.float("base", 0.0))
+    return FlatTerrain(table.fields.float("base", 0.0, min=-MAX_TERRAIN_HEIGHT,
+                                          max=MAX_TERRAIN_HEIGHT, unit="m"))

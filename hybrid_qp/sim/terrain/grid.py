@@ -4,7 +4,9 @@ Conventions (owned here):
 
 * A grid is ``xs`` (nx,), ``ys`` (ny,) [m] and heights ``Z`` (ny, nx) [m] with
   ``Z[j, i] = h(xs[i], ys[j])`` in W. Axes must be strictly increasing, with at least
-  :data:`MIN_GRID_POINTS` = 4 points each (cubic spline); every value must be finite.
+  :data:`MIN_GRID_POINTS` = 4 points each (cubic spline); every value must be finite,
+  heights within ``|z| <= MAX_TERRAIN_HEIGHT = 10`` m and axis values within ``|x| <=
+  MAX_TERRAIN_EXTENT = 1e4`` m (:mod:`~hybrid_qp.sim.terrain.base`).
 * It is interpolated by a cubic interpolating spline (C2 inside the grid). Outside the grid
   the height is clamped to the border value: ``h(x, y) = h(clip(x), clip(y))``, so the
   gradient component along a clamped axis is 0 there (the surface is C0 across the grid
@@ -14,8 +16,8 @@ Conventions (owned here):
   - ``.npz`` with three arrays ``xs`` (nx,), ``ys`` (ny,) and ``Z`` (ny, nx);
   - ``.npy`` holding one **bordered** (ny+1, nx+1) array ``A``: ``A[0, 1:] = xs``,
     ``A[1:, 0] = ys``, ``A[1:, 1:] = Z``; the corner ``A[0, 0]`` is ignored (write 0);
-  - ``.csv``: the same bordered layout as comma-separated text; blank lines and lines
-    starting with ``#`` are skipped.
+  - ``.csv``: the same bordered layout as comma-separated UTF-8 text (a byte-order mark is
+    accepted); blank lines and lines starting with ``#`` are skipped.
 
   A bad file raises :class:`~hybrid_qp.exceptions.TerrainError` naming the file and the
   problem.
@@ -34,8 +36,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RectBivariateSpline
 
+from hybrid_qp.config import read_text
 from hybrid_qp.exceptions import TerrainError
-from hybrid_qp.sim.terrain.base import FloatOrArray, Terrain, TerrainBase, as_output, as_xy
+from hybrid_qp.sim.terrain.base import (
+    MAX_TERRAIN_EXTENT,
+    MAX_TERRAIN_HEIGHT,
+    FloatOrArray,
+    Terrain,
+    TerrainBase,
+    as_output,
+    as_xy,
+)
 from hybrid_qp.sim.terrain.registry import TerrainTable
 
 __all__ = ["GRID_FORMATS", "MIN_GRID_POINTS", "GridTerrain", "grid_from_table", "load_grid",
@@ -57,6 +68,16 @@ def _describe_bad(arr: NDArray[Any]) -> str | None:
     kind = "NaN" if np.isnan(arr[idx]) else "inf"
     where = f"index {idx[0]}" if len(idx) == 1 else f"row {idx[0]}, column {idx[1]}"
     return f"contains {kind} at {where} ({int(bad.sum())} non-finite value(s))"
+
+
+def _describe_out_of_range(arr: NDArray[np.float64], bound: float) -> str | None:
+    out = np.abs(arr) > bound
+    if not out.any():
+        return None
+    idx = tuple(int(i) for i in np.argwhere(out)[0])
+    where = f"index {idx[0]}" if len(idx) == 1 else f"row {idx[0]}, column {idx[1]}"
+    return (f"value {float(arr[idx])!r} at {where} outside the range [{-bound!r}, {bound!r}] "
+            f"m ({int(out.sum())} value(s) outside)")
 
 
 def validate_grid(xs: ArrayLike, ys: ArrayLike, Z: ArrayLike, source: str | Path | None = None,
@@ -89,8 +110,9 @@ def validate_grid(xs: ArrayLike, ys: ArrayLike, Z: ArrayLike, source: str | Path
         raise TerrainError(f"wrong shape: {names[2]} has shape {za.shape}, expected "
                            f"(len({names[1]}), len({names[0]})) = ({ya.size}, {xa.size})",
                            src, names[2])
-    for name, arr in zip(names, arrays):
-        msg = _describe_bad(arr)
+    for name, arr, bound in zip(names, arrays, (MAX_TERRAIN_EXTENT, MAX_TERRAIN_EXTENT,
+                                                MAX_TERRAIN_HEIGHT)):
+        msg = _describe_bad(arr) or _describe_out_of_range(arr, bound)
         if msg:
             raise TerrainError(msg, src, name)
     for name, arr in zip(names[:2], arrays[:2]):
@@ -235,10 +257,7 @@ def read_grid(path: str | Path
     if size == 0:
         raise TerrainError("empty file", p)
     if suffix == ".csv":
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise TerrainError(f"cannot read file ({exc})", p) from None
+        text = read_text(p, TerrainError)
         return validate_grid(*_split_bordered(_parse_csv(text, p), p), p, _BORDERED_NAMES)
     magic = {".npy": (b"\x93NUMPY", "no NUMPY header"), ".npz": (b"PK", "not a zip archive")}
     try:
