@@ -18,7 +18,8 @@ Conventions:
   formulation, bench or robot names directories and rows, so it is non-empty, at most
   :data:`MAX_NAME_LENGTH` characters, without path separators, ``..``, NUL or other control
   characters.
-* **Texts** (``description``): strings of at most :data:`MAX_TEXT_LENGTH` characters.
+* **Texts** (``description``): strings of at most :data:`MAX_TEXT_LENGTH` characters;
+  **paths** (:meth:`Fields.file_path`): strings without NUL of at most :data:`MAX_PATH_LENGTH`.
 * **Files**: UTF-8, with or without a byte-order mark (:func:`read_text`). Relative paths
   inside a file resolve against that file's directory (:func:`resolve_relative`).
 """
@@ -33,14 +34,28 @@ from typing import Any
 
 from hybrid_qp.exceptions import ConfigError
 
-__all__ = ["MAX_NAME_LENGTH", "MAX_TEXT_LENGTH", "Fields", "bare_message", "check_name",
-           "format_range", "range_violation",
-           "is_path_spec", "read_text", "read_toml", "resolve_named_file", "resolve_relative"]
+__all__ = [
+    "MAX_NAME_LENGTH",
+    "MAX_PATH_LENGTH",
+    "MAX_TEXT_LENGTH",
+    "Fields",
+    "bare_message",
+    "check_name",
+    "format_range",
+    "is_path_spec",
+    "range_violation",
+    "read_text",
+    "read_toml",
+    "resolve_named_file",
+    "resolve_relative",
+]
 
 MAX_NAME_LENGTH = 128
 """Longest ``name`` [characters] (it becomes a directory name and a table row key)."""
 MAX_TEXT_LENGTH = 10_000
 """Longest free text (``description``) [characters]."""
+MAX_PATH_LENGTH = 4096
+"""Longest path value in a file [characters] (Linux's PATH_MAX)."""
 _BOM = "\ufeff"
 
 
@@ -198,8 +213,10 @@ def range_violation(v: float, min: float | None, max: float | None, strict_min: 
 
 
 def _shown(v: Any) -> str:
-    """``repr(v)`` for a message, cut to 200 characters (a huge array stays one short line)."""
-    text = repr(v)
+    """``v`` for a message, at most about 200 characters (a huge array stays one short line)."""
+    if isinstance(v, (list, tuple, dict)) and len(v) > 16:
+        return f"a {type(v).__name__} of {len(v)} items"
+    text = repr(v[:200] if isinstance(v, str) else v)
     return text if len(text) <= 200 else text[:200] + "..."
 
 
@@ -304,6 +321,13 @@ class Fields:
     def name(self, key: str = "name", default: str | None = None) -> str:
         """A name (module docstring: non-empty, bounded, no separators, ``..`` or NUL)."""
         return check_name(self.str(key, default), self.source, self._f(key), self.error)
+
+    def file_path(self, key: str, default: str | None = None) -> str:
+        """A file path as written: a string without NUL, at most :data:`MAX_PATH_LENGTH`."""
+        v = self.str(key, default, max_length=MAX_PATH_LENGTH)
+        if "\0" in v:
+            raise self.fail(key, f"the path {_shown(v)} contains a NUL character", v)
+        return v
 
     def text(self, key: str = "description", default: str = "") -> str:
         """A free text of at most :data:`MAX_TEXT_LENGTH` characters."""

@@ -182,7 +182,7 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
                      f"RESULTS.md markers), got {name!r}", name)
     description = f.text("description")
     specs = [(f"scenarios[{k}]", s) for k, s in enumerate(f.str_list("scenarios", []))]
-    pattern = f.str("scenarios_glob", "")
+    pattern = f.file_path("scenarios_glob", "")
     if pattern:
         hits = sorted(glob.glob(str(_resolve(base, pattern))))
         if not hits:
@@ -197,9 +197,9 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>") -> BenchCon
     duration = f.float("duration") if f.has("duration") else None
     jobs = f.int("jobs", 2, min=1, max=MAX_JOBS)
     repeat = f.int("repeat", 1, min=1, max=MAX_RUNS)
-    out_s = f.str("out", "")
+    out_s = f.file_path("out", "")
     out = _resolve(base, out_s) if out_s else base / "results" / name
-    md_s = f.str("results_md", "")
+    md_s = f.file_path("results_md", "")
     section = f.str("section", name, max_length=MAX_SECTION_LENGTH)
     if "\n" in section or "-->" in section:
         raise f.fail("section", "must be one line without '-->'", section)

@@ -300,7 +300,7 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
 
 def _partitions_spec(f: Fields, base_dir: Path | None) -> str:
     """``partitions``: a shipped name, or a path made absolute against ``base_dir``."""
-    spec = f.str("partitions", "default")
+    spec = f.file_path("partitions", "default")
     if spec in PARTITION_NAMES:
         return spec
     if not is_path_spec(spec):

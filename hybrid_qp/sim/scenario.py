@@ -148,7 +148,7 @@ def planned_steps(duration: float, dt: float, source: str | Path, field: str) ->
                    f"1 to {MAX_STEPS} steps)")
     ratio = duration / dt
     if ratio > MAX_STEPS + 0.5:
-        raise fail(f"plans {ratio:.4g} steps of dt = {dt!r} s; at most {MAX_STEPS} "
+        raise fail(f"plans more than {MAX_STEPS} steps of dt = {dt!r} s, got {duration!r} "
                    f"(range [{dt!r}, {MAX_STEPS * dt!r}] s)")
     n = round(ratio)
     if n < 1:
@@ -268,7 +268,7 @@ def _faults(fl: Fields, desc: RobotDescription) -> FaultConfig:
 
 def _robot_spec(f: Fields, base_dir: Path | None) -> str:
     """The ``robot`` field: a name (checked) or a path, made absolute against ``base_dir``."""
-    robot = f.str("robot", "silo4")
+    robot = f.file_path("robot", "silo4")
     if not is_path_spec(robot):
         return check_name(robot, f.source, "robot", ScenarioError)
     return resolve_relative(robot, base_dir)

@@ -332,7 +332,7 @@ def grid_from_table(table: TerrainTable) -> GridTerrain:
         TerrainError: naming the table's ``file`` field, with the grid file's own error.
     """
     f = table.fields
-    file = f.str("file")
+    file = f.file_path("file")
     try:
         return load_grid(table.base_dir / file)
     except TerrainError as exc:
