@@ -18,6 +18,7 @@ Conventions:
   formulation, bench or robot names directories and rows, so it is non-empty, at most
   :data:`MAX_NAME_LENGTH` characters, without path separators, ``..``, NUL or other control
   characters.
+* **Seeds**: integers in [0, :data:`MAX_SEED`] = [0, 2^32 - 1].
 * **Texts** (``description``): strings of at most :data:`MAX_TEXT_LENGTH` characters;
   **paths** (:meth:`Fields.file_path`): strings without NUL of at most :data:`MAX_PATH_LENGTH`.
 * **Files**: UTF-8, with or without a byte-order mark (:func:`read_text`). Relative paths
@@ -37,6 +38,7 @@ from hybrid_qp.exceptions import ConfigError
 __all__ = [
     "MAX_NAME_LENGTH",
     "MAX_PATH_LENGTH",
+    "MAX_SEED",
     "MAX_TEXT_LENGTH",
     "Fields",
     "bare_message",
@@ -56,6 +58,8 @@ MAX_TEXT_LENGTH = 10_000
 """Longest free text (``description``) [characters]."""
 MAX_PATH_LENGTH = 4096
 """Longest path value in a file [characters] (Linux's PATH_MAX)."""
+MAX_SEED = 2**32 - 1
+"""Largest random seed a file may give (every seed is an integer in [0, MAX_SEED])."""
 _BOM = "\ufeff"
 
 
@@ -152,7 +156,7 @@ def resolve_named_file(name_or_path: str | Path, dirs: Sequence[Path], kind: str
                        available: Sequence[str], error: type[ConfigError] = ConfigError,
                        listing: str = "available") -> Path:
     """Resolve a shipped name (``<dir>/<name>.toml`` in the first of ``dirs`` holding it) or a
-    path (anything ending in ``.toml``, with a path separator, or existing) to a file.
+    path (anything ending in ``.toml``, with a path separator, or an existing file) to a file.
 
     Raises:
         error: naming the CLI field ``kind``: an empty name, a NUL in it, a directory, or an
@@ -166,17 +170,29 @@ def resolve_named_file(name_or_path: str | Path, dirs: Sequence[Path], kind: str
     if not spec.strip():
         raise fail(f"empty {kind} name; {listing}: " + ", ".join(available))
     if "\0" in spec:
-        raise fail(f"the {kind} name or path {spec!r} contains a NUL character")
+        raise fail(f"the {kind} name or path {_shown(spec)} contains a NUL character")
+    if len(spec) > MAX_PATH_LENGTH:
+        raise fail(f"the {kind} name or path is {len(spec)} characters long (at most "
+                   f"{MAX_PATH_LENGTH})")
     p = Path(spec)
-    if is_path_spec(spec) or p.exists():
-        if p.is_dir():
+    try:
+        is_dir, is_file = p.is_dir(), p.exists() and not p.is_dir()
+    except OSError as exc:  # e.g. a component longer than the file system allows
+        raise fail(f"cannot access {_shown(spec)} ({exc.strerror})") from None
+    if is_path_spec(spec) or is_file:
+        if is_dir:
             raise fail(f"{spec!r} is a directory, not a {kind} file")
         return p
-    for d in dirs:
+    for d in dirs:  # a bare name; a directory of that name here does not hide a shipped file
         cand = d / f"{spec}.toml"
-        if cand.is_file():
-            return cand
-    raise fail(f"unknown {kind} {spec!r}; {listing}: " + ", ".join(available))
+        try:
+            if cand.is_file():
+                return cand
+        except OSError as exc:
+            raise fail(f"cannot access {_shown(str(cand))} ({exc.strerror})") from None
+    if is_dir:
+        raise fail(f"{spec!r} is a directory, not a {kind} file")
+    raise fail(f"unknown {kind} {_shown(spec)}; {listing}: " + ", ".join(available))
 
 
 def _is_number(x: Any) -> bool:

@@ -400,6 +400,7 @@ def test_a_bom_in_a_grid_csv_is_accepted(tmp_path):
     ("", "empty scenario name; available: "), ("   ", "empty scenario name"),
     ("a\0b", "contains a NUL character"), (".", "'.' is a directory, not a scenario file"),
     ("..", "'..' is a directory"), ("no_such", "unknown scenario 'no_such'"),
+    ("n" * 300, "(File name too long)"), ("n" * 5000, "5000 characters long (at most 4096)"),
 ])
 def test_resolver_reports_empty_nul_and_directory_names(spec, words):
     with pytest.raises(ScenarioError) as info:

@@ -97,6 +97,14 @@ __all__ = [
     "formulation_path",
     "FORMULATIONS_DIR",
     "ROW_SWITCHES",
+    "MAX_DAMPING",
+    "MAX_FREE_BOUND",
+    "MAX_PRIMAL_TOL",
+    "MAX_RATE_GAIN",
+    "MAX_WEIGHT",
+    "MIN_FREE_BOUND",
+    "MIN_PRIMAL_TOL",
+    "PARTITION_NAMES",
 ]
 
 FORMULATIONS_DIR = Path(__file__).resolve().parents[2] / "formulations"

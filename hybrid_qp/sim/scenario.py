@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_qp.config import (
+    MAX_SEED,
     Fields,
     bare_message,
     check_name,
@@ -64,7 +65,8 @@ from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 
 __all__ = ["Scenario", "FaultConfig", "load_scenario", "load_scenario_robot", "parse_scenario",
            "planned_steps",
-           "scenario_path", "SCENARIOS_DIR", "MAX_STEPS", "MIN_DT", "MAX_DT"]
+           "scenario_path", "SCENARIOS_DIR", "MAX_CYCLE", "MAX_STEPS", "MAX_TIME", "MIN_DT",
+           "MAX_DT"]
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "scenarios"
 MAX_SWITCH_ANGLE_DEG = 90.0
@@ -75,8 +77,6 @@ MAX_STEPS = 10**7
 """Most control steps a run may plan (its rows are kept in memory by the metrics)."""
 MAX_TIME = 1e7
 """Largest time [s] a fault window may name (MAX_STEPS steps of the largest dt)."""
-MAX_SEED = 2**32 - 1
-"""Largest random seed."""
 MAX_CYCLE = 600.0
 """Longest gait cycle and lift-off wait [s]."""
 DURATION_TOLERANCE = 1e-9

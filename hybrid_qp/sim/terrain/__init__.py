@@ -24,8 +24,14 @@ A new terrain kind is one module (its terrain class and a ``factory(TerrainTable
 Terrain``) plus one :func:`register_terrain` call.
 """
 
-from hybrid_qp.sim.terrain.base import Terrain, TerrainBase, surface_normal
-from hybrid_qp.sim.terrain.bump_tables import MAX_BUMP_TRIES
+from hybrid_qp.sim.terrain.base import (
+    MAX_TERRAIN_EXTENT,
+    MAX_TERRAIN_HEIGHT,
+    Terrain,
+    TerrainBase,
+    surface_normal,
+)
+from hybrid_qp.sim.terrain.bump_tables import MAX_BUMP_TRIES, MAX_SLOPE
 from hybrid_qp.sim.terrain.bumps import (
     BUMP_SLOPE_FACTOR,
     MAX_BUMP_HEIGHT,
@@ -34,7 +40,12 @@ from hybrid_qp.sim.terrain.bumps import (
     Bump,
     BumpTerrain,
 )
-from hybrid_qp.sim.terrain.config import TerrainMaps, terrain_from_config, terrain_maps_from_config
+from hybrid_qp.sim.terrain.config import (
+    MAX_MAP_ERROR,
+    TerrainMaps,
+    terrain_from_config,
+    terrain_maps_from_config,
+)
 from hybrid_qp.sim.terrain.error import MAX_MAP_ERROR_MODES, TerrainWithError
 from hybrid_qp.sim.terrain.flat import FlatTerrain
 from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, annulus_bumps, generate_bumps
@@ -85,6 +96,10 @@ __all__ = [
     "MAX_BUMP_RADIUS",
     "MAX_N_BUMPS",
     "MAX_BUMP_TRIES",
+    "MAX_MAP_ERROR",
+    "MAX_SLOPE",
+    "MAX_TERRAIN_EXTENT",
+    "MAX_TERRAIN_HEIGHT",
     "MAX_MAP_ERROR_MODES",
     "MIN_GRID_POINTS",
     "BUMP_SLOPE_FACTOR",

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hybrid_qp.config import Fields
+from hybrid_qp.config import MAX_SEED, Fields
 from hybrid_qp.exceptions import ConfigError, TerrainError
 from hybrid_qp.sim.terrain.base import MAX_TERRAIN_EXTENT, MAX_TERRAIN_HEIGHT
 from hybrid_qp.sim.terrain.bumps import (
@@ -42,15 +42,12 @@ from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, annulus_bumps, generate_
 from hybrid_qp.sim.terrain.registry import TerrainTable
 from hybrid_qp.sim.terrain.zones import FlatAnnulus
 
-__all__ = ["MAX_BUMP_TRIES", "MAX_SEED", "MAX_SLOPE", "annulus_bumps_from_table",
-           "bumps_from_table"]
+__all__ = ["MAX_BUMP_TRIES", "MAX_SLOPE", "annulus_bumps_from_table", "bumps_from_table"]
 
 MAX_BUMP_TRIES = 10**6
 """Largest ``max_tries`` a ``[terrain]`` table may ask for (bounds the generation time)."""
 MAX_SLOPE = 100.0
 """Largest ``max_slope`` [m/m] (89.4 deg)."""
-MAX_SEED = 2**32 - 1
-"""Largest terrain seed."""
 _E, _H = MAX_TERRAIN_EXTENT, MAX_TERRAIN_HEIGHT
 
 

@@ -12,14 +12,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from hybrid_qp.config import Fields
+from hybrid_qp.config import MAX_SEED, Fields
 from hybrid_qp.exceptions import TerrainError
 from hybrid_qp.sim.terrain.base import MAX_TERRAIN_EXTENT, Terrain
-from hybrid_qp.sim.terrain.bump_tables import (
-    MAX_SEED,
-    annulus_bumps_from_table,
-    bumps_from_table,
-)
+from hybrid_qp.sim.terrain.bump_tables import annulus_bumps_from_table, bumps_from_table
 from hybrid_qp.sim.terrain.error import MAX_MAP_ERROR_MODES, TerrainWithError
 from hybrid_qp.sim.terrain.flat import flat_from_table
 from hybrid_qp.sim.terrain.grid import grid_from_table
