@@ -327,7 +327,7 @@ class Fields:
         if not isinstance(v, str):
             raise self.fail(key, f"expected a string, got {_shown(v)}", v)
         if choices is not None and v not in choices:
-            raise self.fail(key, f"unknown value {v!r}; expected one of: "
+            raise self.fail(key, f"unknown value {_shown(v)}; expected one of: "
                             + ", ".join(choices), v)
         if max_length is not None and len(v) > max_length:
             raise self.fail(key, f"is {len(v)} characters long (at most {max_length})",

@@ -11,9 +11,8 @@ value and the range)::
                               # at most MAX_STEPS = 1e7 steps (planned_steps)
     dt = 0.01                 # control period [s], [1e-5, 1]
     initial_mode = "rolling"  # "rolling" | "walking"
-    [path]       (sim/path.py) kind = "circle", radius (0, 1e3] m, period (0, 1e6] s,
-                 center |x|, |y| <= 1e4 m, direction +1 | -1, start_angle [-2 pi, 2 pi]
-                 rad ([-360, 360] with angle_unit = "deg")
+    [path]       kind = "circle", radius, period, center, direction, start_angle
+                 (keys and ranges: sim/path.py)
     [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid" (registered kinds:
                  sim/terrain/config.py, whose modules give their ranges), map_error
     [gait]       cycle (0, 600] s, shift_fraction [0, 0.9], com_shift [0, 1],
