@@ -47,7 +47,7 @@ from hybrid_qp.output import (
     remove_own_directory,
 )
 from hybrid_qp.rundir.writer import OWN_ENTRY
-from hybrid_qp.sim.scenario import Scenario, load_scenario
+from hybrid_qp.sim.scenario import Scenario, load_scenario, planned_steps
 
 __all__ = ["RecordingSolver", "ExportedStep", "export_qps", "cli_export", "INDEX_JSON"]
 
@@ -234,6 +234,8 @@ def export_qps(scenario: str | Path | Scenario, formulation: str | Path | Formul
     if not isinstance(every, int) or isinstance(every, bool) or every < 1:
         raise FormulationError(f"every must be an integer >= 1, got {every!r}", "<cli>",
                                "every", every)
+    if duration is not None:  # checked before anything is written
+        planned_steps(duration, sc.dt, "<cli>", "--duration")
     sim = Simulation(sc, fc)
     ctrl = sim.controller
     if not hasattr(ctrl, "solver"):

@@ -430,3 +430,17 @@ def test_cli_bench_into_a_users_directory(tmp_path: Path, capsys, monkeypatch) -
                     "res", "--no-progress")
     assert code == 2 and "\n" not in err and "'plan.md'" in err
     assert snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("command", ["run", "export-qps"])
+@pytest.mark.parametrize("duration, why", [("nan", "finite"), ("inf", "finite"),
+                                           ("1e308", "more than"), ("0.005", "at least one"),
+                                           ("0.015", "multiple"), ("-1", "> 0")])
+def test_cli_duration_is_checked_before_anything_is_written(command, duration, why, tmp_path,
+                                                            capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, err = cli(capsys, command, "--scenario", "short_bump", "--formulation",
+                    "qp_qpsolvers_daqp", "--duration", duration, "--out", "o",
+                    "--no-progress")
+    assert code == 2 and "\n" not in err and "--duration" in err and why in err, err
+    assert list(tmp_path.iterdir()) == []

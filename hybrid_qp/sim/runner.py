@@ -29,7 +29,7 @@ from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
 from hybrid_qp.sim.plant import Plant, PlantOptions, PlantState
 from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
-from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot
+from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
 __all__ = ["RunSummary", "Simulation", "run", "resolve_partitions"]
@@ -172,7 +172,8 @@ class Simulation:
         """
         sc = self.scenario
         T = sc.duration if duration is None else duration
-        n_steps = int(round(T / sc.dt))
+        n_steps = (planned_steps(T, sc.dt, sc.source, "duration") if duration is None
+                   else planned_steps(T, sc.dt, "<cli>", "--duration"))
         started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         writer = RunWriter(out_dir, RunHeader(tuple(self.model.joint_names), tuple(self.legs)),
                            self.run_json("running", started=started, duration=T), force=force)
