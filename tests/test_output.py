@@ -444,3 +444,20 @@ def test_cli_duration_is_checked_before_anything_is_written(command, duration, w
                     "--no-progress")
     assert code == 2 and "\n" not in err and "--duration" in err and why in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("key, make, why", [
+    ("results_md", lambda d: (d / "mdir").mkdir() or "mdir", "is a directory"),
+    ("out", lambda d: (d / "f.txt").write_text("x") and "f.txt", "not a directory"),
+])
+def test_cli_bench_output_paths_checked_up_front(key, make, why, tmp_path, capsys,
+                                                monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    value = make(tmp_path)
+    (tmp_path / "b.toml").write_text(
+        'name = "tiny"\nscenarios = ["short_bump"]\nformulations = ["paper_pinv"]\n'
+        f'duration = 0.1\njobs = 1\n{key} = "{value}"\n')
+    before = snapshot(tmp_path)
+    code, err = cli(capsys, "bench", "b.toml", "--no-progress")
+    assert code == 2 and "\n" not in err and f"b.toml: {key}" in err and why in err
+    assert snapshot(tmp_path) == before

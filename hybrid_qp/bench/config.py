@@ -224,6 +224,11 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>",
     out_base = Path.cwd() if shipped else base
     out = _resolve(out_base, out_s) if out_s else out_base / "results" / name
     md_s = f.file_path("results_md", "")
+    if md_s and not shipped and _resolve(base, md_s).is_dir():
+        raise f.fail("results_md", f"{_resolve(base, md_s)} is a directory; name the Markdown "
+                                   "file to splice the table into", md_s)
+    if out_s and _resolve(out_base, out_s).exists() and not _resolve(out_base, out_s).is_dir():
+        raise f.fail("out", f"{_resolve(out_base, out_s)} exists and is not a directory", out_s)
     section = f.str("section", name, max_length=MAX_SECTION_LENGTH)
     if "\n" in section or "-->" in section:
         raise f.fail("section", "must be one line without '-->'", section)
