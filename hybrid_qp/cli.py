@@ -134,8 +134,14 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
 
-def _os_error_line(exc: OSError) -> str:
-    """``<what went wrong>: <path>`` of an OS error (both paths for a rename)."""
+def _failure_line(exc: BaseException) -> str:
+    """The one line that says what failed: the project's message, or the OS error with its
+    path(s), or what running out of memory means here."""
+    if isinstance(exc, HybridQPError):
+        return str(exc)
+    if isinstance(exc, MemoryError):
+        return "out of memory (an input asks for more than this machine has)"
+    assert isinstance(exc, OSError)
     what = exc.strerror or type(exc).__name__
     paths = [p for p in (exc.filename, exc.filename2) if p is not None]
     return f"{what}: " + " -> ".join(map(str, paths)) if paths else f"{what}: {exc}"
@@ -149,11 +155,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args._cmds[args.command](args) or 0)
-    except HybridQPError as exc:
-        if args.debug:
-            raise
-        print(f"hybrid-qp {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except Terminated:
         print(f"hybrid-qp {args.command}: terminated", file=sys.stderr)
         return 143
@@ -165,16 +166,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except OSError as exc:
+    except (HybridQPError, OSError, MemoryError) as exc:
         if args.debug:
             raise
-        print(f"hybrid-qp {args.command}: error: {_os_error_line(exc)}", file=sys.stderr)
-        return 2
-    except MemoryError:
-        if args.debug:
-            raise
-        print(f"hybrid-qp {args.command}: error: out of memory (an input asks for more than "
-              "this machine has)", file=sys.stderr)
+        print(f"hybrid-qp {args.command}: error: {_failure_line(exc)}", file=sys.stderr)
         return 2
     finally:
         if previous is not None:
