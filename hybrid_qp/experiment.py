@@ -2,7 +2,12 @@
 
 The simulator (:mod:`hybrid_qp.sim.runner`) writes the run directory and knows nothing of
 metrics; :mod:`hybrid_qp.metrics` reads a finished run directory. This module, downstream
-of both, runs one scenario x formulation and measures it.
+of both, runs one scenario x formulation and measures it, then judges it: a run the
+simulator ended ``completed`` gets the status of :func:`hybrid_qp.validity.verdict` against
+the scenario's thresholds (``completed``, ``completed:degraded`` or
+``completed:violations``), written with ``violations`` (the names of the failed checks),
+``violation_details`` (``{check: {metric, value, limit}}``) and ``not_checked`` to
+``run.json`` and ``metrics.json``; any other status (``tip_over``, ``failed:...``) stays.
 """
 
 from __future__ import annotations
@@ -15,9 +20,10 @@ from typing import Any
 from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.control.formulation import FormulationConfig, load_formulation
 from hybrid_qp.metrics import write_metrics
-from hybrid_qp.rundir import METRICS_JSON
+from hybrid_qp.rundir import METRICS_JSON, RUN_JSON, read_run_info
 from hybrid_qp.sim.runner import run
 from hybrid_qp.sim.scenario import Scenario, load_scenario
+from hybrid_qp.validity import verdict
 
 __all__ = ["ExperimentResult", "run_experiment", "cli_run"]
 
@@ -40,17 +46,39 @@ def run_experiment(scenario: str | Path | Scenario,
     """Run ``scenario`` with ``formulation`` into ``out_dir``, then write ``metrics.json``.
 
     A metrics failure never loses the finished run: it is recorded as
-    ``{"metrics_error": "..."}`` in ``metrics.json`` and in the returned metrics. ``force``
+    ``{"metrics_error": "..."}`` in ``metrics.json`` and in the returned metrics (the
+    status is then ``completed:violations`` with the check ``metrics``). ``force``
     replaces an existing run directory of this program (never anything else).
     """
-    res = run(scenario, formulation, out_dir, duration=duration, progress=progress,
-              force=force)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    res = run(sc, formulation, out_dir, duration=duration, progress=progress, force=force)
+    status = res.status
     try:
         metrics = write_metrics(res.out_dir)
     except Exception as exc:  # noqa: BLE001 - a metrics bug must not lose a finished run
         metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
         write_json_atomic(res.out_dir / METRICS_JSON, metrics)
-    return ExperimentResult(res.out_dir, res.status, res.steps, res.wall_time, metrics)
+    if status == "completed":
+        judged: dict[str, Any]
+        if "metrics_error" in metrics:
+            judged = {"status": "completed:violations", "violations": ["metrics"],
+                      "violation_details": {"metrics": {"error": metrics["metrics_error"]}},
+                      "not_checked": []}
+        else:
+            v = verdict(metrics, sc.validity)
+            judged = {"status": v.status, "violations": [d["check"] for d in v.violations],
+                      "violation_details": {d["check"]: {"metric": d["metric"],
+                                                         "value": d["value"],
+                                                         "limit": d["limit"]}
+                                            for d in v.violations},
+                      "not_checked": list(v.not_checked)}
+            metrics.update(judged)
+            write_json_atomic(res.out_dir / METRICS_JSON, metrics)
+        info = read_run_info(res.out_dir)
+        info.update(judged)
+        write_json_atomic(res.out_dir / RUN_JSON, info)
+        status = judged["status"]
+    return ExperimentResult(res.out_dir, status, res.steps, res.wall_time, metrics)
 
 
 def cli_run(args: argparse.Namespace) -> int:

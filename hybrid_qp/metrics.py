@@ -37,6 +37,26 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   run without ``wall_time``, over the sum of ``step_time`` (key
   ``real_time_factor_basis`` says which).
 
+* **Validity** (judged by :func:`hybrid_qp.validity.verdict`). From the
+  ``clearance:{leg}`` columns (the leg end's, or for a wheel its disc's lowest point's,
+  height above the true terrain, :mod:`hybrid_qp.sim.plant.clearance`):
+  ``max_penetration_m`` = the largest ``-clearance`` of any leg in any state (0 when
+  nothing penetrates); ``max_hover_m`` = the largest ``clearance`` of a carrying leg
+  (``contact = 1``; 0 when none hovers). ``max_body_jump_m`` / ``max_body_jump_rad``
+  (``_deg``) = the largest ``jump_m`` / ``jump_rad`` (one step's body motion beyond the
+  commanded one, :func:`hybrid_qp.sim.runner.body_jump`), ``t_max_body_jump_s`` the time
+  of the row of the largest translation. ``fallback_fraction`` = ``fallback_steps /
+  n_steps``. ``slack_steps`` = rows whose ``slack_max`` exceeds :data:`SLACK_USE_TOL`,
+  ``slack_max`` its largest value (None when no row has a finite one: the formulation has
+  no slack). ``rate_violation_steps`` = rows with ``rate_violations > 0``, ``rate_worst``
+  the largest ``rate_worst`` (None when those columns are not logged). ``path_fraction`` =
+  the arc length covered by the base's projection on the reference circle (``radius``
+  times the unwrapped polar angle from the path's ``start_angle`` at ``t = 0`` to the last
+  row, times ``direction``) over the planned distance (``radius * 2 pi *
+  run.json["duration"] / period``). ``highest_terrain_m`` = per side (``left`` /
+  ``right``, :meth:`~hybrid_qp.rundir.RunData.leg_side`) the largest ``terrain_z`` under a
+  carrying leg (None for a side without one).
+
 A metric that cannot be computed (no rows, a column not logged, no path in run.json) is
 None; :func:`write_metrics` stores it as JSON ``null``.
 """
@@ -57,6 +77,7 @@ from hybrid_qp.rundir import METRICS_JSON, RunData, load_run
 from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 
 __all__ = [
+    "SLACK_USE_TOL",
     "Cycle",
     "compute_metrics",
     "write_metrics",
@@ -64,8 +85,12 @@ __all__ = [
     "walking_cycles",
     "leg_circle_radius",
     "path_errors",
+    "path_fraction",
+    "validity_metrics",
 ]
 
+SLACK_USE_TOL = 1e-6
+"""A row uses slack when its ``slack_max`` exceeds this [-] (solver round-off below it)."""
 
 
 @dataclass(frozen=True)
@@ -259,6 +284,71 @@ def _joint_limit_check(run: RunData) -> tuple[int | None, float | None]:
     return int(np.sum(worst_row > LOGGED_LIMIT_TOL)), float(max(worst_row.max(), 0.0))
 
 
+def _column(run: RunData, name: str) -> np.ndarray | None:
+    """``run.extra[name]`` as floats, None when the column is not logged."""
+    x = run.extra.get(name)
+    if x is None or x.dtype.kind not in "fiub":
+        return None
+    return np.asarray(x, dtype=float)
+
+
+def path_fraction(run: RunData) -> float | None:
+    """Distance covered along the path over the planned distance (module docstring)."""
+    p = _path(run)
+    info = run.info.get("path")
+    planned = _num(run.info, "duration")
+    if p is None or run.n_steps == 0 or not planned or not isinstance(info, dict):
+        return None
+    try:
+        period, start = float(info["period"]), float(info["start_angle"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not (math.isfinite(period) and period > 0 and math.isfinite(start)):
+        return None
+    rel = run.base[:, :2] - np.asarray(p["center"])
+    ang = np.unwrap(np.concatenate([[start], np.arctan2(rel[:, 1], rel[:, 0])]))
+    covered = p["direction"] * (ang[-1] - ang[0]) * p["radius"]
+    return float(covered / (p["radius"] * 2.0 * math.pi * planned / period))
+
+
+def validity_metrics(run: RunData) -> dict[str, Any]:
+    """The validity metrics of a run (definitions in the module docstring)."""
+    m: dict[str, Any] = {}
+    T = run.n_steps
+    clear = _column(run, "clearance")
+    m["max_penetration_m"] = m["max_hover_m"] = None
+    if clear is not None and np.isfinite(clear).any():
+        m["max_penetration_m"] = max(float(np.nanmax(-clear)), 0.0)
+        hover = _max(np.where(run.contact, clear, np.nan))
+        m["max_hover_m"] = max(hover, 0.0) if hover is not None else 0.0
+    jm, jr = _column(run, "jump_m"), _column(run, "jump_rad")
+    m["max_body_jump_m"] = _max(jm) if jm is not None else None
+    m["t_max_body_jump_s"] = (float(run.t[np.nanargmax(jm)])
+                              if m["max_body_jump_m"] is not None and jm is not None else None)
+    m["max_body_jump_rad"] = _max(jr) if jr is not None else None
+    m["max_body_jump_deg"] = (math.degrees(m["max_body_jump_rad"])
+                              if m["max_body_jump_rad"] is not None else None)
+    m["fallback_fraction"] = float(run.fallback.sum() / T) if T else None
+    slack = _column(run, "slack_max")
+    has_slack = slack is not None and np.isfinite(slack).any()
+    m["slack_steps"] = int(np.sum(np.nan_to_num(slack) > SLACK_USE_TOL)) \
+        if slack is not None and has_slack else None
+    m["slack_max"] = _max(slack) if slack is not None and has_slack else None
+    rv, rw = _column(run, "rate_violations"), _column(run, "rate_worst")
+    m["rate_violation_steps"] = int(np.sum(np.nan_to_num(rv) > 0)) if rv is not None else None
+    m["rate_worst"] = _max(rw) if rw is not None else None
+    m["path_fraction"] = path_fraction(run)
+    tz = _column(run, "terrain_z")
+    high: dict[str, float | None] = {"left": None, "right": None}
+    if tz is not None:
+        for side in high:
+            cols = [i for i, lg in enumerate(run.legs) if run.leg_side(lg) == side]
+            if cols:
+                high[side] = _max(np.where(run.contact[:, cols], tz[:, cols], np.nan))
+    m["highest_terrain_m"] = high
+    return m
+
+
 def compute_metrics(run: RunData) -> dict[str, Any]:
     """All metrics of a run (definitions in the module docstring).
 
@@ -363,6 +453,9 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         m[f"{name}_median_s"] = _pct(x, 50.0)
         m[f"{name}_p99_s"] = _pct(x, 99.0)
         m[f"{name}_max_s"] = _max(x)
+
+    # -- validity
+    m.update(validity_metrics(run))
     return m
 
 

@@ -9,7 +9,11 @@ one swing of ``SWING`` seconds each; the swing leg's hip rises by ``LIFT sin(pi 
 inside the window is not started (phase 4, all feet down, instead).
 
 The other columns hold simple known values (see :func:`make_synthetic_run`), so that tests
-can compute the metrics by hand.
+can compute the metrics by hand. Validity columns: the terrain is flat (``terrain_z`` 0,
+``clearance`` = the leg end's height), except that leg1 penetrates by ``PENETRATION`` at
+step ``PENETRATION_AT`` and leg3, carrying, hovers by ``HOVER`` at step ``HOVER_AT``; the
+body jump is ``JUMP_M`` / ``JUMP_RAD`` every step and ``JUMP_PEAK`` times that at step
+``JUMP_AT``; ``slack_max`` is ``SLACK`` in the steps ``SLACK_ROWS`` and 0 elsewhere.
 """
 
 from __future__ import annotations
@@ -43,6 +47,10 @@ INACCURATE_AT = 300  # k % FAIL_EVERY == INACCURATE_AT: solved_inaccurate (an OK
 LIMIT_ROWS = (1000, 1005)  # steps k in [a, b) with one joint-limit violation of LIMIT_WORST
 LIMIT_WORST = 0.01
 WALL_FACTOR = 5.0  # wall_time = duration / WALL_FACTOR
+PENETRATION, PENETRATION_AT = 0.003, 150  # leg1 (rolling) 3 mm into the ground at step 150
+HOVER, HOVER_AT = 0.0015, 160  # leg3 (carrying, rolling) 1.5 mm above it at step 160
+JUMP_M, JUMP_RAD, JUMP_PEAK, JUMP_AT = 1e-4, 1e-4, 30.0, 500
+SLACK, SLACK_ROWS = 0.25, (1500, 1510)
 
 _model: KinematicsModel | None = None
 
@@ -139,6 +147,12 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
               else "solved_inaccurate" if kk % FAIL_EVERY == INACCURATE_AT else "solved")
         viol = LIMIT_ROWS[0] <= kk < LIMIT_ROWS[1]
         stime = float(step_time(kk))
+        clearance = [float(p[2]) for p in ends]
+        if kk == PENETRATION_AT:
+            clearance[legs.index("leg1")] = -PENETRATION
+        if kk == HOVER_AT:
+            clearance[legs.index("leg3")] = HOVER
+        peak = JUMP_PEAK if kk == JUMP_AT else 1.0
         rows.append(StepRecord(
             t=float(t[kk]), mode="walking" if walking else "rolling", phase=phase,
             base=base[kk], rpy=(0.0, float(pitch[kk]), float(yaw[kk])), q=q,
@@ -148,7 +162,10 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
             solve_time=0.5 * stime, eq_residual=1e-10,
             contact_residual=3e-4 if walking else 1e-4, height_error=0.0, max_gap=0.0,
             plant_converged=True, limit_violations=int(viol),
-            limit_worst=LIMIT_WORST if viol else 0.0))
+            limit_worst=LIMIT_WORST if viol else 0.0, jump_m=JUMP_M * peak,
+            jump_rad=JUMP_RAD * peak,
+            slack_max=SLACK if SLACK_ROWS[0] <= kk < SLACK_ROWS[1] else 0.0,
+            clearance=clearance, terrain_z=[0.0] * len(legs)))
 
     info = {
         "scenario": "synthetic",

@@ -18,11 +18,19 @@ from run_fixtures import (
     FAIL_AT,
     FAIL_EVERY,
     FALLBACK,
+    HOVER,
+    JUMP_AT,
+    JUMP_M,
+    JUMP_PEAK,
+    JUMP_RAD,
     LIMIT_ROWS,
     LIMIT_WORST,
     MARGIN,
+    PENETRATION,
     PERIOD,
     RADIUS,
+    SLACK,
+    SLACK_ROWS,
     edit_info,
     make_synthetic_run,
     set_cells,
@@ -401,3 +409,53 @@ def test_write_json_atomic_converts_numpy_and_nan(tmp_path: Path) -> None:
     write_json_atomic(p, {"a": 1})  # replaces
     assert json.loads(p.read_text()) == {"a": 1}
     assert [q.name for q in tmp_path.iterdir()] == ["x.json"]
+
+
+# --------------------------------------------------------------------------- validity
+def test_validity_metrics_of_the_synthetic_run(run: RunData, metrics: dict) -> None:
+    assert metrics["max_penetration_m"] == pytest.approx(PENETRATION, abs=1e-12)
+    assert metrics["max_hover_m"] == pytest.approx(HOVER, abs=1e-12)
+    assert metrics["max_body_jump_m"] == pytest.approx(JUMP_M * JUMP_PEAK, rel=1e-12)
+    assert metrics["max_body_jump_rad"] == pytest.approx(JUMP_RAD * JUMP_PEAK, rel=1e-12)
+    assert metrics["max_body_jump_deg"] == pytest.approx(math.degrees(JUMP_RAD * JUMP_PEAK))
+    assert metrics["t_max_body_jump_s"] == pytest.approx(JUMP_AT * DT)
+    n_fail = len(range(FAIL_AT, N_ROWS + 1, FAIL_EVERY))
+    assert metrics["fallback_fraction"] == pytest.approx(n_fail / N_ROWS)
+    assert metrics["slack_steps"] == SLACK_ROWS[1] - SLACK_ROWS[0]
+    assert metrics["slack_max"] == SLACK
+    # the body runs exactly along the circle for the planned duration
+    assert metrics["path_fraction"] == pytest.approx(1.0, abs=1e-9)
+    assert metrics["highest_terrain_m"] == {"left": 0.0, "right": 0.0}
+    assert metrics["rate_violation_steps"] is None and metrics["rate_worst"] is None
+
+
+def test_hover_counts_carrying_legs_and_terrain_their_side(tmp_path: Path) -> None:
+    rd = make_synthetic_run(tmp_path, 8.0, DT, (6.0, 8.0))
+    run0 = load_run(rd)
+    i1 = run0.legs.index("leg1")
+    swing = int(np.flatnonzero(~run0.contact[:, i1])[0])  # leg1 (left) in swing
+    stance = int(np.flatnonzero(run0.contact[:, i1])[0])
+    set_cells(rd, "clearance:leg1", {swing: "0.5"})  # a lifted leg does not hover
+    set_cells(rd, "terrain_z:leg1", {swing: "0.4", stance: "0.15"})  # only carrying counts
+    set_cells(rd, "terrain_z:leg2", {stance: "0.12"})
+    m = compute_metrics(load_run(rd))
+    assert m["max_hover_m"] == pytest.approx(HOVER, abs=1e-12)  # not the swing leg's 0.5
+    assert m["highest_terrain_m"] == {"left": 0.15, "right": 0.12}
+    edit_info(rd, duration=16.0)  # half the planned distance covered
+    assert compute_metrics(load_run(rd))["path_fraction"] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_validity_columns_not_logged_give_none(tmp_path: Path) -> None:
+    rd = make_synthetic_run(tmp_path, 0.5, DT, None)
+    p = rd / "timeseries.csv"
+    rows = [r.split(",") for r in p.read_text(encoding="utf-8").splitlines()]
+    keep = [k for k, h in enumerate(rows[0])
+            if not h.startswith(("clearance:", "terrain_z:", "jump_", "slack_"))]
+    p.write_text("\n".join(",".join(r[k] for k in keep) for r in rows) + "\n",
+                 encoding="utf-8")
+    m = compute_metrics(load_run(rd))
+    for key in ("max_penetration_m", "max_hover_m", "max_body_jump_m", "max_body_jump_rad",
+                "slack_steps", "slack_max", "rate_violation_steps"):
+        assert m[key] is None, key
+    assert m["highest_terrain_m"] == {"left": None, "right": None}
+    assert m["fallback_fraction"] == 0.0

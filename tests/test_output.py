@@ -69,7 +69,8 @@ def record(k: int = 0) -> StepRecord:
                       status="solved", solver="x", fallback="", step_time=1e-3,
                       solve_time=1e-4, eq_residual=0.0, contact_residual=0.0,
                       height_error=0.0, max_gap=0.0, plant_converged=True,
-                      limit_violations=0, limit_worst=0.0)
+                      limit_violations=0, limit_worst=0.0, jump_m=0.0, jump_rad=0.0,
+                      slack_max=0.0, clearance=(0.0,), terrain_z=(0.0,))
 
 
 def write_run(out: Path, force: bool = False, status: str = "completed") -> Path:
@@ -218,9 +219,10 @@ def test_two_concurrent_runs_into_one_out(tmp_path: Path) -> None:
     assert second.stderr.strip().count("\n") == 0
     assert "another run is writing it" in second.stderr and str(part) in second.stderr
     stdout, stderr = first.communicate(timeout=300)
-    assert first.returncode == 0, stderr
     run = load_run(out)
-    assert run.info["status"] == "completed" and run.n_steps == 2000
+    # short_bump's plant penetrates the terrain: completed:violations, exit code 1
+    assert run.info["status"].startswith("completed") and run.n_steps == 2000
+    assert first.returncode == (0 if run.info["status"] == "completed" else 1), stderr
     assert json.loads((out / "metrics.json").read_text())["n_steps"] == 2000
 
 

@@ -30,7 +30,8 @@ def record(k: int) -> StepRecord:
         margin=0.1 + k, Lambda_to=0.5, force_angle=1.25, status="solved", solver="s, with comma",
         fallback="" if k % 2 else "pinv", step_time=1e-3, solve_time=5e-4, eq_residual=1e-12,
         contact_residual=2e-9, height_error=3e-6, max_gap=0.0, plant_converged=k != 1,
-        limit_violations=k, limit_worst=1e-3 * k)
+        limit_violations=k, limit_worst=1e-3 * k, jump_m=1e-4 * k, jump_rad=2e-4 * k,
+        slack_max=0.5, clearance=rng.normal(size=2), terrain_z=rng.normal(size=2))
 
 
 def test_header_expands_per_joint_and_per_leg_blocks() -> None:
@@ -38,10 +39,14 @@ def test_header_expands_per_joint_and_per_leg_blocks() -> None:
     assert names[:9] == ["t", "mode", "phase", "base_x", "base_y", "base_z", "roll", "pitch",
                          "yaw"]
     assert names[9:11] == ["q:a/j1", "q:a/j2"]
-    leg_block = [c.name for c in COLUMNS if c.per == "leg"]
+    first = next(k for k, c in enumerate(COLUMNS) if c.per == "leg")
+    end = next(k for k in range(first, len(COLUMNS)) if COLUMNS[k].per != "leg")
+    leg_block = [c.name for c in COLUMNS[first:end]]
     assert names[11:11 + 2 * len(leg_block)] == (
         [n.format(leg="left") for n in leg_block] + [n.format(leg="right") for n in leg_block])
-    assert names[-1] == "limit_worst" and len(names) == len(set(names))
+    assert names[-1] == COLUMNS[-1].name.format(leg="right") and len(names) == len(set(names))
+    assert names.index("clearance:left") < names.index("terrain_z:left") \
+        < names.index("clearance:right")
     assert describe_columns().count("\n") == len(COLUMNS) + 1
 
 
@@ -71,6 +76,8 @@ def test_written_rows_read_back(tmp_path: Path, precise: bool) -> None:
     # columns RunData does not name land in `extra`, parsed by their declared kind
     assert run.extra["plant_converged"].tolist() == [True, False, True, True]
     np.testing.assert_allclose(run.extra["height_error"], 3e-6)
+    # a declared per-leg column RunData does not name: (T, L) under its field name
+    np.testing.assert_allclose(run.extra["clearance"], [r.clearance for r in recs], atol=tol)
 
 
 def test_abort_keeps_the_partial_directory_with_its_status(tmp_path: Path) -> None:

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from hybrid_qp.control import load_formulation
 from hybrid_qp.experiment import run_experiment
 from hybrid_qp.rundir import load_run
-from hybrid_qp.sim.runner import Simulation
+from hybrid_qp.sim.runner import Simulation, body_jump
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
@@ -28,7 +30,14 @@ def short_runs(tmp_path_factory):
 def test_short_bump_metrics_within_bounds(short_runs, formulation):
     res = short_runs[formulation]
     m = res.metrics
-    assert res.status == "completed"
+    # honest status: the plant's penetrations / hovers on short_bump are validity violations
+    info = json.loads((res.out_dir / "run.json").read_text())
+    assert res.status == info["status"] == m["status"]
+    assert res.status in ("completed", "completed:violations")
+    assert (res.status == "completed") == (info["violations"] == [])
+    assert set(info["violation_details"]) == set(info["violations"]) == set(m["violations"])
+    assert all(v["value"] > v["limit"] for v in info["violation_details"].values())
+    assert set(info["not_checked"]) <= {"rate_violations"}  # not logged before item 4
     assert (res.out_dir / "metrics.json").exists()
     assert not res.out_dir.with_name(res.out_dir.name + ".partial").exists()
     # in walking the body follows the feet (it lags the path reference by up to a stride)
@@ -45,6 +54,9 @@ def test_short_bump_metrics_within_bounds(short_runs, formulation):
     assert m["min_margin"] > 0.0 and not m["tipped_over"]
     assert m["max_contact_residual_m"] < 5e-3
     assert m["solver_failures"] == 0 and m["fallback_steps"] == 0
+    assert m["fallback_fraction"] == 0.0 and m["path_fraction"] > 0.8
+    assert 0.0 < m["max_body_jump_m"] < 0.02 and 0.0 < m["max_body_jump_rad"] < 0.05
+    assert m["highest_terrain_m"]["left"] > 0.05  # the bump lies under the left track
     if formulation.startswith("qp"):
         assert m["limit_violation_steps"] == 0
 
@@ -112,3 +124,53 @@ def test_interrupted_run_keeps_a_readable_partial_time_series(tmp_path):
     assert info["status"] == "interrupted"
     data = load_run(partial)
     assert len(data.t) >= 100 and math.isfinite(float(data.t[-1]))
+
+
+def test_body_jump_is_the_motion_beyond_the_commanded_twist() -> None:
+    T0 = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([1.0, 2.0, 0.3]))
+    twist = np.array([0.1, 0.0, 0.02, 0.0, 0.0, 0.5])
+    T_cmd = T0 * pin.exp6(pin.Motion(twist * 0.01))
+    assert body_jump(T0, T_cmd, twist, 0.01) == pytest.approx((0.0, 0.0), abs=1e-15)
+    T_pop = pin.SE3(T_cmd.rotation @ pin.rpy.rpyToMatrix(0.0, 0.01, 0.0),
+                    T_cmd.translation + [0.0, 0.003, -0.004])
+    assert body_jump(T0, T_pop, twist, 0.01) == pytest.approx((0.005, 0.01), rel=1e-9)
+
+
+def test_forced_discontinuity_ends_the_run_failed_with_its_rows(tmp_path):
+    sim = Simulation(_flat_scenario(2.0), load_formulation("paper_pinv"))
+    inner = sim.plant.step
+    calls = {"n": 0}
+
+    def step(state, qj_dot, dt, **kw):
+        ps = inner(state, qj_dot, dt, **kw)
+        calls["n"] += 1
+        if calls["n"] == 40:  # the body pops 3 cm up in one step
+            T = pin.SE3(ps.state.T_world_B.rotation,
+                        ps.state.T_world_B.translation + [0.0, 0.0, 0.03])
+            ps = dataclasses.replace(ps, state=dataclasses.replace(ps.state, T_world_B=T))
+        return ps
+
+    sim.plant.step = step  # type: ignore[method-assign]
+    out = tmp_path / "run"
+    summary = sim.run(out, progress=False)
+    assert summary.status == "failed:discontinuity" and out.is_dir()
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "failed:discontinuity"
+    assert info["discontinuity"]["row"] == 39
+    assert info["discontinuity"]["jump_m"] == pytest.approx(0.03, abs=1e-3)
+    data = load_run(out)
+    assert data.n_steps == 40  # the rows up to and with the discontinuity are kept
+    jump = data.extra["jump_m"]
+    assert np.max(jump[:39]) < 1e-3 and jump[39] == pytest.approx(0.03, abs=1e-3)
+
+
+def test_discontinuity_threshold_from_the_scenario_keeps_the_failed_status(tmp_path):
+    data = {"name": "flat", "robot": "silo4", "duration": 1.0, "dt": 0.01,
+            "path": {"kind": "circle", "radius": 2.5, "period": 400.0},
+            "terrain": {"kind": "flat"}, "validity": {"discontinuity_m": 1e-9}}
+    res = run_experiment(parse_scenario(data, "flat.toml"), "paper_pinv", tmp_path / "r",
+                         progress=False)
+    assert res.status == "failed:discontinuity" and res.steps == 1
+    info = json.loads((res.out_dir / "run.json").read_text())
+    assert info["status"] == "failed:discontinuity" and "violations" not in info
+    assert res.metrics["n_steps"] == 1 and res.metrics["status"] == "failed:discontinuity"

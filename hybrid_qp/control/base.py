@@ -100,6 +100,9 @@ class StepResult:
         z: (n_z,) every quantity rate (X from the solve, Y as commanded).
         qj_dot: (n_joints,) joint rate command: actuated joints and wheel spins
             (``end.vx / r``), zero elsewhere.
+        body_twist: (6,) the body twist the command implies, LOCAL ``(v, w)`` in B
+            [m/s, rad/s]: ``T_b`` of (10) times the body rates of ``z``; zeros for the
+            ``stop`` fallback (the runner measures the plant's motion beyond it).
         status: ``solved`` on success (see :func:`status_ok`); otherwise ``failed:`` and
             the backend's status or an error tag.
         solver: Name of the backend (``pinv`` for the pseudo-inverse law).
@@ -114,6 +117,7 @@ class StepResult:
     x_unk: np.ndarray
     z: np.ndarray
     qj_dot: np.ndarray
+    body_twist: np.ndarray
     status: str
     solver: str
     fallback: str = ""

@@ -153,7 +153,8 @@ class PinvController:
         Y_cmd = np.where(np.isfinite(Y_cmd), Y_cmd, 0.0)
         z, qj_dot = assemble_command(self.model, problem, Xc, Y_cmd)
         res = sys.residual(Xc, Y_cmd)
-        return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot, status=status,
+        return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot,
+                          body_twist=sys.T_b @ z[sys.z_slices.body], status=status,
                           solver="pinv", fallback=fallback,
                           solve_time=time.perf_counter() - t0, eq_residual=res, extras=extras)
 

@@ -347,12 +347,15 @@ class QPController:
                 viol = prob.G @ x - prob.h
                 active += [n for n, v in zip(built.row_names, viol) if v > -1e-7]
         z, qj_dot = assemble_command(self.model, problem, X, Y_cmd)
+        body_twist = sys.T_b @ z[sys.z_slices.body]
         if fallback == "stop":
             qj_dot[actuated_joint_indices(problem)] = 0.0
             for li in self.model.legs:
                 if li.wheel is not None:
                     qj_dot[li.wheel] = 0.0
+            body_twist = np.zeros(6)
         return StepResult(x_act=X[:part.n_a], x_unk=X[part.n_a:], z=z, qj_dot=qj_dot,
+                          body_twist=body_twist,
                           status=status, solver=self.cfg.solver, fallback=fallback,
                           build_time=built.build_time, solve_time=sol.solve_time,
                           active=active, eq_residual=sys.residual(X, Y_cmd),

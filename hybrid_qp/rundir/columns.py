@@ -1,9 +1,10 @@
 """The time series' columns, declared once: :data:`COLUMNS`, :class:`RunHeader`, records.
 
-Per-joint columns (``q:{joint}``) repeat for every joint of ``KinematicsModel.joint_names``;
-a run of consecutive per-leg columns (``contact:{leg}`` ... ``des_y:{leg}``) repeats, as one
-block, for every leg. A new column is one :class:`Column` line plus the :class:`StepRecord`
-field it reads. Units are SI and radians.
+Per-joint columns (``q:{joint}``) repeat for every joint of
+``KinematicsModel.joint_names``; each run of consecutive per-leg columns
+(``contact:{leg}`` ... ``des_y:{leg}``, then ``clearance:{leg}``, ``terrain_z:{leg}``)
+repeats, as one block, for every leg. A new column is one :class:`Column` line plus the
+:class:`StepRecord` field it reads. Units are SI and radians.
 """
 
 from __future__ import annotations
@@ -87,6 +88,18 @@ COLUMNS: tuple[Column, ...] = (
     Column("plant_converged", "plant_converged", "bool", "", "plant contact solve converged"),
     Column("limit_violations", "limit_violations", "int", "", "joints beyond a limit this step"),
     Column("limit_worst", "limit_worst", "float", "rad", "worst limit excess this step", ".3e"),
+    Column("jump_m", "jump_m", "float", "m",
+           "body translation this step beyond the commanded one (StepResult.body_twist)", ".3e"),
+    Column("jump_rad", "jump_rad", "float", "rad",
+           "body rotation this step beyond the commanded one (StepResult.body_twist)", ".3e"),
+    Column("slack_max", "slack_max", "float", "-",
+           "largest |slack| of the QP's soft rows (NaN: the formulation has none)", ".3e"),
+    Column("clearance:{leg}", "clearance", "float", "m",
+           "leg end (wheel: its disc's lowest point) above the true terrain; < 0 penetrates",
+           ".6f", per="leg"),
+    Column("terrain_z:{leg}", "terrain_z", "float", "m",
+           "true terrain height under the leg end (wheel: under its disc's lowest point)",
+           ".6f", per="leg"),
 )
 
 @dataclass(frozen=True)
@@ -153,6 +166,11 @@ class StepRecord:
     plant_converged: bool
     limit_violations: int
     limit_worst: float
+    jump_m: float
+    jump_rad: float
+    slack_max: float
+    clearance: Sequence[float]           # (L,) [m]
+    terrain_z: Sequence[float]           # (L,) [m]
 
 
 def describe_columns() -> str:

@@ -63,7 +63,9 @@ class RunData:
         limit_worst: Worst limit excess ``(T,)`` [rad].
         truncated: True when an incomplete last CSV line was dropped.
         extra: Every other column (e.g. ``height_error``), parsed by its declared kind, or
-            as float when possible and str otherwise for a column :data:`COLUMNS` lacks.
+            as float when possible and str otherwise for a column :data:`COLUMNS` lacks;
+            a declared per-leg column without an attribute here is ``(T, L)`` under its
+            field name (e.g. ``extra["clearance"]``; NaN where not logged).
     """
 
     run_dir: Path
@@ -352,8 +354,11 @@ def load_run(run_dir: str | Path) -> RunData:
                                       "des": np.full((T, L, 2), math.nan)}
     scalars: dict[str, np.ndarray] = {}
     known = {"mode", "phase"} | {f"q:{j}" for j in joint_names}
+    per_leg: dict[str, np.ndarray] = {}  # per-leg fields RunData has no attribute for
     for c in COLUMNS:
         if c.per == "leg":
+            if c.field not in vectors:
+                per_leg[c.field] = vectors[c.field] = np.full((T, L), math.nan)
             for i, leg in enumerate(legs):
                 name = c.name.format(leg=leg)
                 known.add(name)
@@ -373,6 +378,8 @@ def load_run(run_dir: str | Path) -> RunData:
     known.add("fallback")
     declared = {c.name: c for c in COLUMNS if not c.per}
     extra = {h: cols.parse(declared.get(h), h) for h in header if h not in known}
+    for name in per_leg:
+        extra[name] = vectors.pop(name)
     return RunData(
         run_dir=rd, info=info, mode=mode, phase=phase_f.astype(int), joint_names=joint_names,
         q=q, legs=legs, truncated=truncated, extra=extra,

@@ -4,6 +4,15 @@ The runner knows controllers only through :mod:`hybrid_qp.control.base`; the pla
 nothing of controllers. One run writes a run directory through
 :class:`hybrid_qp.rundir.RunWriter` (format and columns there); metrics are computed by the
 caller afterwards (:mod:`hybrid_qp.experiment`).
+
+Continuity. Each row logs the body's motion over its step beyond the commanded one
+(:func:`body_jump`: the pose reached against the previous pose moved by the controller's
+``StepResult.body_twist`` for ``dt``). A step beyond the scenario's discontinuity
+thresholds (``[validity]``, :class:`hybrid_qp.validity.ValidityThresholds`) ends the run
+``failed:discontinuity`` after its row is written; ``run.json["discontinuity"]`` names the
+step (``row``: its index in the time series, ``t``, ``jump_m``, ``jump_rad``). Each row
+also logs every leg end's clearance above the true terrain
+(:mod:`hybrid_qp.sim.plant.clearance`).
 """
 
 from __future__ import annotations
@@ -28,11 +37,12 @@ from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
 from hybrid_qp.sim.plant import Plant, PlantOptions, PlantState
+from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
-__all__ = ["RunSummary", "Simulation", "run", "resolve_partitions"]
+__all__ = ["RunSummary", "Simulation", "body_jump", "run", "resolve_partitions"]
 
 TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
 
@@ -46,6 +56,24 @@ def resolve_partitions(spec: str, robot: str, model: KinematicsModel) -> Partiti
         return load_partitions(p.with_name(p.name.replace(".partitions", ".paper.partitions")),
                                model)
     return load_partitions(spec, model)
+
+
+def body_jump(T_prev: pin.SE3, T_new: pin.SE3, body_twist: np.ndarray, dt: float
+              ) -> tuple[float, float]:
+    """The body motion of one step beyond the commanded one.
+
+    Args:
+        T_prev, T_new: Body poses in the world before and after the step.
+        body_twist: (6,) commanded body twist, LOCAL ``(v, w)`` in B [m/s, rad/s].
+        dt: Step [s].
+
+    Returns:
+        ``(|p_new - p_cmd| [m], |log3(R_cmd^T R_new)| [rad])`` with
+        ``T_cmd = T_prev exp6(body_twist dt)``.
+    """
+    T_cmd = T_prev * pin.exp6(pin.Motion(np.asarray(body_twist, dtype=float) * dt))
+    return (float(np.linalg.norm(T_new.translation - T_cmd.translation)),
+            float(np.linalg.norm(pin.log3(T_cmd.rotation.T @ T_new.rotation))))
 
 
 @dataclass
@@ -179,6 +207,8 @@ class Simulation:
                            self.run_json("running", started=started, duration=T), force=force)
         wall0 = time.perf_counter()
         status = "completed"
+        jump_stop: dict[str, float | int] = {}
+        thr = sc.validity
         k = 0
         bar = ProgressBar(n_steps, progress, f"{sc.name}/{self.formulation.name}")
         m = self.model
@@ -220,7 +250,10 @@ class Simulation:
                         status = "stopped:nan_command"
                         break
                     ps = self.plant.step(state, result.qj_dot, sc.dt, mode=mode, stance=stance)
+                    jump_m, jump_rad = body_jump(state.T_world_B, ps.state.T_world_B,
+                                                 result.body_twist, sc.dt)
                     state = ps.state
+                    clear = leg_clearance(m, self.plant.terrain, state.qj, state.T_world_B)
                     # true stability of the new state (the plant's, not the controller's view)
                     contact = [i for i, s in enumerate(stance) if s]
                     P, c = support_points(m, state.qj, contact)
@@ -243,8 +276,15 @@ class Simulation:
                         eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
                         height_error=ps.height_error, max_gap=ps.max_gap,
                         plant_converged=ps.converged, limit_violations=ps.limit_violations,
-                        limit_worst=ps.limit_worst))
+                        limit_worst=ps.limit_worst, jump_m=jump_m, jump_rad=jump_rad,
+                        slack_max=float(result.extras.get("slack_max", np.nan)),
+                        clearance=clear.clearance, terrain_z=clear.terrain_z))
                     bar.update(k, f"{mode} margin {tip.margin:+.2f}")
+                    if jump_m > thr.discontinuity_m or jump_rad > thr.discontinuity_rad:
+                        status = "failed:discontinuity"
+                        jump_stop = {"row": k, "t": t + sc.dt, "jump_m": jump_m,
+                                     "jump_rad": jump_rad}
+                        break
                     if tip.margin < TIP_OVER_STOP:
                         status = "tip_over"
                         break
@@ -259,7 +299,8 @@ class Simulation:
             status, started=started,
             finished=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             steps=k + 1, wall_time=wall, duration=T,
-            mode_switches=[[float(a), b] for a, b in self.switcher.switches]))
+            mode_switches=[[float(a), b] for a, b in self.switcher.switches],
+            **({"discontinuity": jump_stop} if jump_stop else {})))
         return RunSummary(out, status, k + 1, wall)
 
     def _margin_next(self, state: PlantState) -> float | None:

@@ -33,6 +33,11 @@ value and the range)::
                  [faults.solver] rate [0, 1] (probability per step), kind = "fail" |
                  "nan" | "max_iter", seed [0, 2^32 - 1] (accepted; the draws use the
                  generator of faults.seed)
+    [validity]   overrides of hybrid_qp.validity.ValidityThresholds: penetration_m,
+                 hover_m [0, 1] m, jump_m [0, 10] m, jump_deg [0, 180] deg,
+                 discontinuity_m (0, 10] m, discontinuity_deg (0, 180] deg,
+                 degraded_fallback_fraction [0, 1], rate_violations, limit_violations,
+                 tip_over_events [0, 1e7] steps / events
 
 The robot is loaded with the scenario, so an unknown robot, a gait order naming a leg it
 does not have or an unknown stuck joint is reported against this file.
@@ -62,6 +67,7 @@ from hybrid_qp.shipped import SCENARIO_DIRS, SCENARIOS_DIR, shipped_names
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
 from hybrid_qp.sim.path import CirclePath, path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
+from hybrid_qp.validity import ValidityThresholds
 
 __all__ = ["Scenario", "FaultConfig", "load_scenario", "load_scenario_robot", "parse_scenario",
            "planned_steps",
@@ -117,6 +123,7 @@ class Scenario:
     k_lat: float = 5.0
     body_height: float | None = None
     source: str = "<dict>"
+    validity: ValidityThresholds = field(default_factory=ValidityThresholds)
 
 
 def planned_steps(duration: float, dt: float, source: str | Path, field: str) -> int:
@@ -223,11 +230,38 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
           if r.has("body_height") else None)
     r.check_unknown(["k_lat", "body_height"])
     faults = _faults(f.table("faults", {}), desc)
+    validity = _validity(f.table("validity", {}))
     f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
-                     "gait", "switching", "reference", "faults", "description"])
+                     "gait", "switching", "reference", "faults", "validity", "description"])
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
-                    k_lat=k_lat, body_height=bh, source=str(source))
+                    k_lat=k_lat, body_height=bh, source=str(source), validity=validity)
+
+
+def _validity(v: Fields) -> ValidityThresholds:
+    """The ``[validity]`` table: overrides of :class:`~hybrid_qp.validity.ValidityThresholds`
+    (ranges in the module docstring; angles in degrees)."""
+    d = ValidityThresholds()
+    out = ValidityThresholds(
+        penetration_m=v.float("penetration_m", d.penetration_m, min=0.0, max=1.0, unit="m"),
+        hover_m=v.float("hover_m", d.hover_m, min=0.0, max=1.0, unit="m"),
+        jump_m=v.float("jump_m", d.jump_m, min=0.0, max=10.0, unit="m"),
+        jump_rad=math.radians(v.float("jump_deg", math.degrees(d.jump_rad), min=0.0,
+                                      max=180.0, unit="deg")),
+        discontinuity_m=v.float("discontinuity_m", d.discontinuity_m, min=0.0,
+                                strict_min=True, max=10.0, unit="m"),
+        discontinuity_rad=math.radians(v.float("discontinuity_deg",
+                                               math.degrees(d.discontinuity_rad), min=0.0,
+                                               strict_min=True, max=180.0, unit="deg")),
+        degraded_fallback_fraction=v.float("degraded_fallback_fraction",
+                                           d.degraded_fallback_fraction, min=0.0, max=1.0),
+        rate_violations=v.int("rate_violations", d.rate_violations, min=0, max=MAX_STEPS),
+        limit_violations=v.int("limit_violations", d.limit_violations, min=0, max=MAX_STEPS),
+        tip_over_events=v.int("tip_over_events", d.tip_over_events, min=0, max=MAX_STEPS))
+    v.check_unknown(["penetration_m", "hover_m", "jump_m", "jump_deg", "discontinuity_m",
+                     "discontinuity_deg", "degraded_fallback_fraction", "rate_violations",
+                     "limit_violations", "tip_over_events"])
+    return out
 
 
 def _faults(fl: Fields, desc: RobotDescription) -> FaultConfig:
