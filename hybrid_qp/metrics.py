@@ -33,6 +33,15 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   (``fallback_steps``, and ``fallback_counts`` per fallback name).
 * **Timing.** Median and 99th percentile (linear interpolation, ``numpy.percentile``) of
   ``step_time`` and ``solve_time`` over the rows where they are finite.
+* **Actuator saturation.** The plant saturates a commanded joint rate beyond its velocity
+  limit ``v (1 + RATE_TOL)`` (:mod:`hybrid_qp.sim.plant.plant`, columns
+  ``rate_violations``, ``rate_worst``, ``rate_saturated``). ``rate_violation_steps``: rows
+  with at least one saturated joint; ``rate_violations_total``: saturated joints summed over
+  the rows; ``rate_worst_ratio``: the largest ``|commanded rate| / v`` of the run (1 when a
+  controller runs at a limit, above 1 when it asks more); ``rate_violation_steps_per_joint``:
+  per joint of the time series, the rows where it was saturated (passive and locked joints
+  are never commanded, so 0). None when the run did not log these columns. The
+  position-limit keys (``limit_violation_steps`` ...) are the plant's position clamps.
 * **Real-time factor.** Simulated time over ``run.json["wall_time"]``; for an interrupted
   run without ``wall_time``, over the sum of ``step_time`` (key
   ``real_time_factor_basis`` says which).
@@ -259,6 +268,24 @@ def _joint_limit_check(run: RunData) -> tuple[int | None, float | None]:
     return int(np.sum(worst_row > LOGGED_LIMIT_TOL)), float(max(worst_row.max(), 0.0))
 
 
+def _rate_saturation(run: RunData) -> dict[str, Any]:
+    """The actuator saturation metrics (definitions in the module docstring)."""
+    keys = ("rate_violation_steps", "rate_violations_total", "rate_worst_ratio",
+            "rate_violation_steps_per_joint")
+    x = run.extra
+    if not all(c in x for c in ("rate_violations", "rate_worst", "rate_saturated")):
+        return dict.fromkeys(keys)
+    per_joint = dict.fromkeys(run.joint_names, 0)
+    for cell in x["rate_saturated"]:
+        for name in str(cell).split():
+            per_joint[name] = per_joint.get(name, 0) + 1
+    worst = _max(x["rate_worst"])
+    return {"rate_violation_steps": int(np.sum(x["rate_violations"] > 0)),
+            "rate_violations_total": int(np.sum(x["rate_violations"])),
+            "rate_worst_ratio": max(worst, 0.0) if worst is not None else None,
+            "rate_violation_steps_per_joint": per_joint}
+
+
 def compute_metrics(run: RunData) -> dict[str, Any]:
     """All metrics of a run (definitions in the module docstring).
 
@@ -332,6 +359,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
     worst = _max(run.limit_worst)
     m["limit_worst_rad"] = max(worst, 0.0) if worst is not None else None
     m["q_limit_violation_steps"], m["q_limit_worst_rad"] = _joint_limit_check(run)
+    m.update(_rate_saturation(run))
     m["max_contact_residual_m"] = _max(np.abs(run.contact_residual))
     m["max_eq_residual"] = _max(np.abs(run.eq_residual))
 

@@ -148,7 +148,7 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
             solve_time=0.5 * stime, eq_residual=1e-10,
             contact_residual=3e-4 if walking else 1e-4, height_error=0.0, max_gap=0.0,
             plant_converged=True, limit_violations=int(viol),
-            limit_worst=LIMIT_WORST if viol else 0.0))
+            limit_worst=LIMIT_WORST if viol else 0.0, rate_violations=0, rate_worst=0.0))
 
     info = {
         "scenario": "synthetic",

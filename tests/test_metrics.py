@@ -8,6 +8,7 @@ of four 0.875 s swings; the other columns are set by simple rules.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -40,7 +41,8 @@ from hybrid_qp.metrics import (
 )
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model
 from hybrid_qp.rundir import RunData, load_run
-from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
+from hybrid_qp.sim.runner import run as run_simulation
+from hybrid_qp.tolerances import LOGGED_LIMIT_TOL, RATE_TOL
 
 DURATION, DT = 20.0, 0.01
 N_ROWS = 2000  # steps k = 1..2000, t = k dt; data row i is step k = i + 1
@@ -360,6 +362,45 @@ def test_tip_over_and_independent_limit_check(tmp_path: Path) -> None:
     m = compute_metrics(load_run(rd))
     assert m["q_limit_violation_steps"] == 0
     assert m["q_limit_worst_rad"] == pytest.approx(5e-7, abs=1e-12) and 5e-7 < LOGGED_LIMIT_TOL
+
+
+def test_rate_saturation_metrics(tmp_path: Path, metrics: dict) -> None:
+    assert metrics["rate_violation_steps"] == 0 and metrics["rate_violations_total"] == 0
+    assert metrics["rate_worst_ratio"] == 0.0
+    per_joint = metrics["rate_violation_steps_per_joint"]
+    assert set(per_joint) == set(silo4().joint_names) and not any(per_joint.values())
+    rd = make_synthetic_run(tmp_path / "sat", 4.0, DT, None)
+    set_cells(rd, "rate_violations", {3: "2", 4: "1", 9: "1"})
+    set_cells(rd, "rate_worst", {3: "2.500000", 4: "1.200000", 5: "0.999999", 9: "3.25"})
+    set_cells(rd, "rate_saturated", {3: "leg1/hip leg2/knee", 4: "leg1/hip", 9: "leg1/wheel"})
+    m = compute_metrics(load_run(rd))
+    assert m["rate_violation_steps"] == 3 and m["rate_violations_total"] == 4
+    assert m["rate_worst_ratio"] == 3.25
+    counts = {k: v for k, v in m["rate_violation_steps_per_joint"].items() if v}
+    assert counts == {"leg1/hip": 2, "leg2/knee": 1, "leg1/wheel": 1}
+    # a run logged before the actuators saturated: the metrics are unknown, not 0
+    p = rd / "timeseries.csv"
+    with p.open(encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [i for i, h in enumerate(rows[0]) if not h.startswith("rate_")]
+    with p.open("w", encoding="utf-8", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows([[r[i] for i in keep] for r in rows])
+    m = compute_metrics(load_run(rd))
+    assert all(m[k] is None for k in ("rate_violation_steps", "rate_violations_total",
+                                      "rate_worst_ratio", "rate_violation_steps_per_joint"))
+
+
+def test_qp_holds_the_rate_limits_that_pinv_exceeds(tmp_path: Path) -> None:
+    """short_bump, first 8 s (the pinv law first exceeds 90 deg/s at 7.89 s, in walking)."""
+    m = {}
+    for f in ("paper_pinv", "qp_qpsolvers_daqp"):
+        out = run_simulation("short_bump", f, tmp_path / f, duration=8.0,
+                             progress=False).out_dir
+        m[f] = compute_metrics(load_run(out))
+    assert m["qp_qpsolvers_daqp"]["rate_violation_steps"] == 0
+    assert m["qp_qpsolvers_daqp"]["rate_worst_ratio"] == pytest.approx(1.0, abs=RATE_TOL)
+    assert m["paper_pinv"]["rate_violation_steps"] > 0
+    assert m["paper_pinv"]["rate_worst_ratio"] > 1.0 + RATE_TOL
 
 
 def test_interrupted_run_uses_step_time_for_real_time_factor(tmp_path: Path) -> None:

@@ -28,6 +28,7 @@ from hybrid_qp.sim.plant import (
 )
 from hybrid_qp.sim.plant.support import candidate_triples
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
+from hybrid_qp.tolerances import RATE_TOL
 
 R_WHEEL = 0.06  # SILO4 wheel radius [m]
 DT = 0.01
@@ -462,19 +463,61 @@ def test_joint_limit_saturation_is_counted(silo4_model):
     plant = Plant(m, FlatTerrain())
     hip, knee, ankle = (m.joint_names.index(n) for n in ("leg1/hip", "leg2/knee", "leg3/ankle"))
     q = m.q0.copy()
-    q[hip] = m.upper[hip] - 0.01
+    q[hip] = m.upper[hip] - 0.005
     q[knee] = m.lower[knee] + 0.002
     s = plant.settle(pin.SE3.Identity(), q, "rolling")
     qd = np.zeros(m.n_joints)
-    qd[hip], qd[knee] = 2.0, -1.0   # exceed by 0.01 and 0.008 rad
+    qd[hip], qd[knee] = 1.5, -1.0   # within the 90 deg/s rate limit; exceed by 0.01, 0.008 rad
     qd[ankle] = 100.0               # passive: ignored, never counted
     res = plant.step(s, qd, DT)
     assert res.limit_violations == 2
     assert res.limit_worst == pytest.approx(0.01, abs=1e-12)
     assert res.state.qj[hip] == m.upper[hip] and res.state.qj[knee] == m.lower[knee]
     assert res.state.qj[ankle] == s.qj[ankle]
+    assert res.rate_violations == 0
     res2 = plant.step(res.state, np.zeros(m.n_joints), DT)
     assert res2.limit_violations == 0 and res2.limit_worst == 0.0
+
+
+@pytest.mark.parametrize("mode", ["rolling", "walking"])
+def test_joint_rates_saturate_at_their_velocity_limits(silo4_model, mode):
+    m = silo4_model
+    plant = Plant(m, FlatTerrain())
+    s = plant.settle(pin.SE3.Identity(), m.q0, mode)
+    j = {n: m.joint_names.index(n) for n in ("leg1/hip", "leg2/knee", "leg3/shoulder",
+                                             "leg4/hip", "leg1/ankle", "leg2/wheel")}
+    v = m.velocity
+    qd = np.zeros(m.n_joints)
+    qd[j["leg1/hip"]] = 3.0 * v[j["leg1/hip"]]                  # saturated at +v
+    qd[j["leg2/knee"]] = -2.0 * v[j["leg2/knee"]]               # saturated at -v
+    qd[j["leg3/shoulder"]] = 0.5 * v[j["leg3/shoulder"]]        # within: as commanded
+    qd[j["leg4/hip"]] = (1.0 + 0.5 * RATE_TOL) * v[j["leg4/hip"]]  # round-off: as commanded
+    qd[j["leg1/ankle"]] = 10.0 * v[j["leg1/ankle"]]             # passive: never commanded
+    qd[j["leg2/wheel"]] = 1.5 * v[j["leg2/wheel"]]              # commanded only in rolling
+    res = plant.step(s, qd, DT)
+    q1 = res.state.qj
+    assert q1[j["leg1/hip"]] == s.qj[j["leg1/hip"]] + v[j["leg1/hip"]] * DT
+    assert q1[j["leg2/knee"]] == s.qj[j["leg2/knee"]] - v[j["leg2/knee"]] * DT
+    for n in ("leg3/shoulder", "leg4/hip"):
+        assert q1[j[n]] == s.qj[j[n]] + qd[j[n]] * DT  # bit-identical
+    assert res.state.qj_dot[j["leg1/hip"]] == pytest.approx(v[j["leg1/hip"]], rel=1e-9)
+    saturated = ["leg1/hip", "leg2/knee"]
+    if mode == "rolling":
+        assert q1[j["leg2/wheel"]] == s.qj[j["leg2/wheel"]] + v[j["leg2/wheel"]] * DT
+        saturated.append("leg2/wheel")
+    else:
+        assert q1[j["leg2/wheel"]] == s.qj[j["leg2/wheel"]]  # locked: the foot
+    assert res.rate_saturated == tuple(n for n in m.joint_names if n in saturated)
+    assert res.rate_violations == len(saturated)
+    assert res.rate_worst == pytest.approx(3.0, rel=1e-12)
+    assert res.limit_violations == 0
+    # commands within the limits: executed bit for bit, nothing counted
+    qd_ok = np.where(np.abs(qd) > v * (1.0 + RATE_TOL), 0.5 * v, qd)
+    res_ok = plant.step(s, qd_ok, DT)
+    active = np.array(m.roles) == "active"
+    np.testing.assert_array_equal(res_ok.state.qj[active], s.qj[active] + qd_ok[active] * DT)
+    assert res_ok.rate_violations == 0 and res_ok.rate_saturated == ()
+    assert res_ok.rate_worst == pytest.approx(1.0 + 0.5 * RATE_TOL, rel=1e-12)
 
 
 @pytest.mark.parametrize("faults", [True, False])

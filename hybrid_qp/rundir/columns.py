@@ -9,7 +9,7 @@ field it reads. Units are SI and radians.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 __all__ = ["Column", "COLUMNS", "RunHeader", "StepRecord", "describe_columns"]
 
@@ -87,6 +87,12 @@ COLUMNS: tuple[Column, ...] = (
     Column("plant_converged", "plant_converged", "bool", "", "plant contact solve converged"),
     Column("limit_violations", "limit_violations", "int", "", "joints beyond a limit this step"),
     Column("limit_worst", "limit_worst", "float", "rad", "worst limit excess this step", ".3e"),
+    Column("rate_violations", "rate_violations", "int", "",
+           "commanded joints beyond their velocity limit this step (saturated)"),
+    Column("rate_worst", "rate_worst", "float", "-",
+           "max |commanded rate| / velocity limit over the commanded joints", ".6f"),
+    Column("rate_saturated", "rate_saturated", "str", "",
+           "space-separated names of the joints saturated this step"),
 )
 
 @dataclass(frozen=True)
@@ -153,6 +159,10 @@ class StepRecord:
     plant_converged: bool
     limit_violations: int
     limit_worst: float
+    # actuator saturation (defaults: a writer that knows no actuators logs none)
+    rate_violations: int = field(default=0, kw_only=True)
+    rate_worst: float = field(default=0.0, kw_only=True)   # [-]
+    rate_saturated: str = field(default="", kw_only=True)  # joint names, space-separated
 
 
 def describe_columns() -> str:

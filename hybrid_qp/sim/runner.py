@@ -243,7 +243,8 @@ class Simulation:
                         eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
                         height_error=ps.height_error, max_gap=ps.max_gap,
                         plant_converged=ps.converged, limit_violations=ps.limit_violations,
-                        limit_worst=ps.limit_worst))
+                        limit_worst=ps.limit_worst, rate_violations=ps.rate_violations,
+                        rate_worst=ps.rate_worst, rate_saturated=" ".join(ps.rate_saturated)))
                     bar.update(k, f"{mode} margin {tip.margin:+.2f}")
                     if tip.margin < TIP_OVER_STOP:
                         status = "tip_over"

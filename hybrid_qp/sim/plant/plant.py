@@ -11,12 +11,18 @@ specific to SILO4.
 
 Joints (by role, see :mod:`hybrid_qp.robot.description`):
 
-* ``active``: ``q += q_dot_cmd dt``, clamped to ``[lower, upper]``; every clamp counts as a
+* ``active``: the actuators are real ones. The commanded rate saturates at the velocity
+  limit of the description, ``q_dot = clip(q_dot_cmd, -v, v)``: a command beyond
+  ``v (1 + RATE_TOL)`` (:data:`~hybrid_qp.tolerances.RATE_TOL`) is saturated and counts as a
+  rate violation (``rate_violations``, the joints named in ``rate_saturated``); one within
+  that margin is round-off, executed as commanded and not counted. ``rate_worst`` is the
+  largest ``|q_dot_cmd| / v`` over the commanded joints (saturated or not, 0 when none is
+  commanded). Then ``q += q_dot dt``, clamped to ``[lower, upper]``; every clamp counts as a
   limit violation and its excess is reported (``limit_worst``); a command within
-  :data:`~hybrid_qp.tolerances.LIMIT_TOL` of a limit is not a violation. Velocities
-  are not saturated (that is the controller's job; metrics can check it).
-* ``wheel``: integrated like active joints in ``rolling`` (unbounded); locked (held) in
-  ``walking``, where the locked wheel is the foot.
+  :data:`~hybrid_qp.tolerances.LIMIT_TOL` of a limit is not a violation.
+* ``wheel``: integrated like active joints in ``rolling`` (rate saturated at the wheel's
+  velocity limit, position unbounded); locked (held) in ``walking``, where the locked
+  wheel is the foot.
 * ``passive``: never commanded. Locked (held where they are) in ``rolling``; compliant in
   ``walking``: unknowns of the closure for the legs that carry the robot, held otherwise
   (a swing foot's spring back towards ``q0`` with time constant ``passive_relax``).
@@ -45,9 +51,9 @@ commanded joints are kept too), ``converged = False`` and ``contact_residual`` =
 
 Faults (:class:`~hybrid_qp.sim.plant.options.PlantOptions`, all off with ``faults=False``):
 wheel slip (a fraction of the commanded wheel rotation lost at the ground, with optional
-seeded noise; the wheel joint itself still turns by the full command), a stuck joint (its
-command ignored in a time window) and IMU noise (roll/pitch noise in :meth:`Plant.measure`
-only).
+seeded noise; the wheel joint itself still turns by the full, saturated command), a stuck joint
+(its command ignored in a time window; its rate violations are still counted: they are the
+controller's) and IMU noise (roll/pitch noise in :meth:`Plant.measure` only).
 """
 
 from __future__ import annotations
@@ -74,7 +80,7 @@ from hybrid_qp.sim.plant.options import PlantOptions
 from hybrid_qp.sim.plant.state import ContactNormals, Measurement, PlantState, PlantStep, copy_pose
 from hybrid_qp.sim.plant.support import select_support
 from hybrid_qp.sim.terrain import Terrain
-from hybrid_qp.tolerances import LIMIT_TOL
+from hybrid_qp.tolerances import LIMIT_TOL, RATE_TOL
 
 __all__ = ["Plant"]
 
@@ -207,7 +213,8 @@ class Plant:
         legs = [i for i in range(n) if new_stance[i]]
         st = self.contacts.stance(legs, new_mode, src)
         ref = self.contacts.targets(state, st, new_mode) if legs else np.zeros((0, 3))
-        q_new, nviol, worst = self._integrate(state, qd, dt, new_mode)
+        rate, saturated, rate_worst = self._saturate(qd, new_mode)
+        q_new, nviol, worst = self._integrate(state, rate, dt)
         if new_mode == "walking" and o.passive_relax > 0.0:
             # a lifted foot's compliant joints spring back towards their neutral pose q0
             # (first order, time constant passive_relax): without it the wrists stay wound up
@@ -269,7 +276,9 @@ class Plant:
             height_err = float(np.max(np.abs(ev.gap)))
             residual = height_err  # the closure mismatch left unresolved
         return PlantStep(state=new_state, contact_residual=residual, height_error=height_err,
-                         limit_violations=nviol, limit_worst=worst, iterations=iters,
+                         limit_violations=nviol, limit_worst=worst,
+                         rate_violations=len(saturated), rate_worst=rate_worst,
+                         rate_saturated=saturated, iterations=iters,
                          converged=sol is None or sol.converged, lifted=tuple(lifted),
                          max_gap=max_gap)
 
@@ -331,11 +340,29 @@ class Plant:
                           qj_dot=np.zeros(self.model.n_joints) if qj_dot is None else qj_dot,
                           normals=normals)
 
-    def _integrate(self, state: PlantState, qd: np.ndarray, dt: float, mode: str
+    def _saturate(self, qd: np.ndarray, mode: str) -> tuple[np.ndarray, tuple[str, ...], float]:
+        """The rates the actuators execute: ``(rates, saturated joint names, worst ratio)``.
+
+        Joints not commanded in ``mode`` get 0. A command beyond ``v (1 + RATE_TOL)`` is
+        clipped to ``+-v`` (``model.velocity``); the others are returned unchanged (bit for
+        bit). The worst ratio is ``max |q_dot_cmd| / v`` over the commanded joints.
+        """
+        commanded = self._commanded[mode]
+        rate = np.where(commanded, qd, 0.0)
+        v = self.model.velocity  # > 0 for every joint (the description checks it)
+        ratio = np.abs(rate) / v
+        sat = ratio > 1.0 + RATE_TOL
+        worst = float(np.max(ratio[commanded])) if commanded.any() else 0.0
+        if not sat.any():
+            return rate, (), worst
+        names = tuple(self.model.joint_names[j] for j in np.flatnonzero(sat))
+        return np.where(sat, np.clip(rate, -v, v), rate), names, worst
+
+    def _integrate(self, state: PlantState, rate: np.ndarray, dt: float
                    ) -> tuple[np.ndarray, int, float]:
-        """Integrate commanded rates: ``(qj, limit violations, worst excess)``."""
+        """Integrate executed rates: ``(qj, limit violations, worst excess)``."""
         o = self.options
-        rate = np.where(self._commanded[mode], qd, 0.0)
+        rate = rate.copy()
         if o.faults and self._stuck is not None and o.stuck_start <= state.t < o.stuck_end:
             rate[self._stuck] = 0.0
         cmd = state.qj + rate * dt

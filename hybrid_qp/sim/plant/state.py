@@ -66,8 +66,8 @@ class PlantState:
             ``log6(T_prev^-1 T) / dt`` (zeros after :meth:`Plant.settle`). The plant uses it
             only to warm-start the next closure.
         qj_dot: (n_joints,) joint rates over the last step ``(qj - qj_prev) / dt`` [rad/s
-            or m/s]: commanded (after clamping) for active and wheel joints, resolved for
-            passive ones (zeros after :meth:`Plant.settle`).
+            or m/s]: commanded (after saturation and clamping) for active and wheel joints,
+            resolved for passive ones (zeros after :meth:`Plant.settle`).
         normals: The terrain normals at the contacts as the accepted closure that produced
             this state last evaluated them; ``None`` when no accepted closure produced it
             (after :meth:`Plant.settle` or a failed step). The next step takes its rolling
@@ -111,6 +111,12 @@ class PlantStep:
         height_error: Max ``|contact z - h(x, y)|`` over carrying contacts [m].
         limit_violations: Commanded positions beyond their limits this step (clamped).
         limit_worst: Largest excess of a command over a limit [rad or m] (0 if none).
+        rate_violations: Commanded joints whose rate command exceeded its velocity limit by
+            more than :data:`~hybrid_qp.tolerances.RATE_TOL` (relative) this step
+            (saturated at the limit).
+        rate_worst: Largest ``|commanded rate| / velocity limit`` over the commanded joints
+            [-] (saturated or not; 0 when no joint is commanded).
+        rate_saturated: Names of those joints (``model.joint_names`` order).
         iterations: Gauss-Newton iterations spent (all candidate solves).
         converged: The closure converged.
         lifted: Names of the stance legs whose contact is open (gap > ``touch_tol``).
@@ -122,6 +128,9 @@ class PlantStep:
     height_error: float
     limit_violations: int
     limit_worst: float
+    rate_violations: int
+    rate_worst: float
+    rate_saturated: tuple[str, ...]
     iterations: int
     converged: bool
     lifted: tuple[str, ...]
