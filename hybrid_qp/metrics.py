@@ -33,6 +33,15 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   (``fallback_steps``, and ``fallback_counts`` per fallback name).
 * **Timing.** Median and 99th percentile (linear interpolation, ``numpy.percentile``) of
   ``step_time`` and ``solve_time`` over the rows where they are finite.
+* **Actuator saturation.** The plant saturates a commanded joint rate beyond its velocity
+  limit ``v (1 + RATE_TOL)`` (:mod:`hybrid_qp.sim.plant.plant`, columns
+  ``rate_violations``, ``rate_worst``, ``rate_saturated``). ``rate_violation_steps``: rows
+  with at least one saturated joint; ``rate_violations_total``: saturated joints summed over
+  the rows; ``rate_worst_ratio``: the largest ``|commanded rate| / v`` of the run (1 when a
+  controller runs at a limit, above 1 when it asks more); ``rate_violation_steps_per_joint``:
+  per joint of the time series, the rows where it was saturated (passive and locked joints
+  are never commanded, so 0). None when the run did not log these columns. The
+  position-limit keys (``limit_violation_steps`` ...) are the plant's position clamps.
 * **Real-time factor.** Simulated time over ``run.json["wall_time"]``; for an interrupted
   run without ``wall_time``, over the sum of ``step_time`` (key
   ``real_time_factor_basis`` says which).
@@ -48,8 +57,7 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   of the row of the largest translation. ``fallback_fraction`` = ``fallback_steps /
   n_steps``. ``slack_steps`` = rows whose ``slack_max`` exceeds :data:`SLACK_USE_TOL`,
   ``slack_max`` its largest value (None when no row has a finite one: the formulation has
-  no slack). ``rate_violation_steps`` = rows with ``rate_violations > 0``, ``rate_worst``
-  the largest ``rate_worst`` (None when those columns are not logged). ``path_fraction`` =
+  no slack). Joint-rate saturation: see **Actuator saturation** above. ``path_fraction`` =
   the arc length covered by the base's projection on the reference circle (``radius``
   times the unwrapped polar angle from the path's ``start_angle`` at ``t = 0`` to the last
   row, times ``direction``) over the planned distance (``radius * 2 pi *
@@ -334,9 +342,6 @@ def validity_metrics(run: RunData) -> dict[str, Any]:
     m["slack_steps"] = int(np.sum(np.nan_to_num(slack) > SLACK_USE_TOL)) \
         if slack is not None and has_slack else None
     m["slack_max"] = _max(slack) if slack is not None and has_slack else None
-    rv, rw = _column(run, "rate_violations"), _column(run, "rate_worst")
-    m["rate_violation_steps"] = int(np.sum(np.nan_to_num(rv) > 0)) if rv is not None else None
-    m["rate_worst"] = _max(rw) if rw is not None else None
     m["path_fraction"] = path_fraction(run)
     tz = _column(run, "terrain_z")
     high: dict[str, float | None] = {"left": None, "right": None}
@@ -347,6 +352,24 @@ def validity_metrics(run: RunData) -> dict[str, Any]:
                 high[side] = _max(np.where(run.contact[:, cols], tz[:, cols], np.nan))
     m["highest_terrain_m"] = high
     return m
+
+
+def _rate_saturation(run: RunData) -> dict[str, Any]:
+    """The actuator saturation metrics (definitions in the module docstring)."""
+    keys = ("rate_violation_steps", "rate_violations_total", "rate_worst_ratio",
+            "rate_violation_steps_per_joint")
+    x = run.extra
+    if not all(c in x for c in ("rate_violations", "rate_worst", "rate_saturated")):
+        return dict.fromkeys(keys)
+    per_joint = dict.fromkeys(run.joint_names, 0)
+    for cell in x["rate_saturated"]:
+        for name in str(cell).split():
+            per_joint[name] = per_joint.get(name, 0) + 1
+    worst = _max(x["rate_worst"])
+    return {"rate_violation_steps": int(np.sum(x["rate_violations"] > 0)),
+            "rate_violations_total": int(np.sum(x["rate_violations"])),
+            "rate_worst_ratio": max(worst, 0.0) if worst is not None else None,
+            "rate_violation_steps_per_joint": per_joint}
 
 
 def compute_metrics(run: RunData) -> dict[str, Any]:
@@ -422,6 +445,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
     worst = _max(run.limit_worst)
     m["limit_worst_rad"] = max(worst, 0.0) if worst is not None else None
     m["q_limit_violation_steps"], m["q_limit_worst_rad"] = _joint_limit_check(run)
+    m.update(_rate_saturation(run))
     m["max_contact_residual_m"] = _max(np.abs(run.contact_residual))
     m["max_eq_residual"] = _max(np.abs(run.eq_residual))
 

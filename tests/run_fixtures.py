@@ -162,8 +162,8 @@ def make_synthetic_run(tmp_path: Path, duration: float = 20.0, dt: float = 0.01,
             solve_time=0.5 * stime, eq_residual=1e-10,
             contact_residual=3e-4 if walking else 1e-4, height_error=0.0, max_gap=0.0,
             plant_converged=True, limit_violations=int(viol),
-            limit_worst=LIMIT_WORST if viol else 0.0, jump_m=JUMP_M * peak,
-            jump_rad=JUMP_RAD * peak,
+            limit_worst=LIMIT_WORST if viol else 0.0, rate_violations=0, rate_worst=0.0,
+            jump_m=JUMP_M * peak, jump_rad=JUMP_RAD * peak,
             slack_max=SLACK if SLACK_ROWS[0] <= kk < SLACK_ROWS[1] else 0.0,
             clearance=clearance, terrain_z=[0.0] * len(legs)))
 

@@ -10,7 +10,7 @@ repeats, as one block, for every leg. A new column is one :class:`Column` line p
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 __all__ = ["Column", "COLUMNS", "RunHeader", "StepRecord", "describe_columns"]
 
@@ -88,6 +88,12 @@ COLUMNS: tuple[Column, ...] = (
     Column("plant_converged", "plant_converged", "bool", "", "plant contact solve converged"),
     Column("limit_violations", "limit_violations", "int", "", "joints beyond a limit this step"),
     Column("limit_worst", "limit_worst", "float", "rad", "worst limit excess this step", ".3e"),
+    Column("rate_violations", "rate_violations", "int", "",
+           "commanded joints beyond their velocity limit this step (saturated)"),
+    Column("rate_worst", "rate_worst", "float", "-",
+           "max |commanded rate| / velocity limit over the commanded joints", ".6f"),
+    Column("rate_saturated", "rate_saturated", "str", "",
+           "space-separated names of the joints saturated this step"),
     Column("jump_m", "jump_m", "float", "m",
            "body translation this step beyond the commanded one (StepResult.body_twist)", ".3e"),
     Column("jump_rad", "jump_rad", "float", "rad",
@@ -171,6 +177,10 @@ class StepRecord:
     slack_max: float
     clearance: Sequence[float]           # (L,) [m]
     terrain_z: Sequence[float]           # (L,) [m]
+    # actuator saturation (defaults: a writer that knows no actuators logs none)
+    rate_violations: int = field(default=0, kw_only=True)
+    rate_worst: float = field(default=0.0, kw_only=True)   # [-]
+    rate_saturated: str = field(default="", kw_only=True)  # joint names, space-separated
 
 
 def describe_columns() -> str:

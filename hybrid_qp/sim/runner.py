@@ -276,7 +276,9 @@ class Simulation:
                         eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
                         height_error=ps.height_error, max_gap=ps.max_gap,
                         plant_converged=ps.converged, limit_violations=ps.limit_violations,
-                        limit_worst=ps.limit_worst, jump_m=jump_m, jump_rad=jump_rad,
+                        limit_worst=ps.limit_worst, rate_violations=ps.rate_violations,
+                        rate_worst=ps.rate_worst, rate_saturated=" ".join(ps.rate_saturated),
+                        jump_m=jump_m, jump_rad=jump_rad,
                         slack_max=float(result.extras.get("slack_max", np.nan)),
                         clearance=clear.clearance, terrain_z=clear.terrain_z))
                     bar.update(k, f"{mode} margin {tip.margin:+.2f}")
