@@ -1,8 +1,9 @@
 """Tests of the hybrid_qp.sim.terrain package, in the order of its modules.
 
-base/flat/bumps (closed forms, finite differences), zones/generate (bump fields), error (the
-map error), grid (interpolation, files), config/bump_tables ([terrain] tables), registry (a
-kind registered here is built from a scenario's table).
+base/flat/bumps (closed forms, finite differences), zones/generate (bump fields), track_bumps
+(bumps on the wheel tracks; paper_circle's for every seed), error (the map error), grid
+(interpolation, files), config/bump_tables ([terrain] tables), registry (a kind registered
+here is built from a scenario's table).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from hybrid_qp.sim.terrain import (
     save_grid,
     terrain_from_config,
     terrain_maps_from_config,
+    track_bumps,
 )
 from hybrid_qp.sim.terrain.base import FloatOrArray, as_output, as_xy
 
@@ -352,6 +354,140 @@ def test_annulus_bumps_errors():
 
 
 # ---------------------------------------------------------------------------------------
+# track_bumps: bumps on the wheel tracks, placed by construction
+# ---------------------------------------------------------------------------------------
+SCENARIOS = Path(__file__).parent.parent / "benchmarks" / "scenarios"
+PAPER_TRACKS = dict(center=(0.0, 0.0), track_radii=(2.05507684, 2.94492316),
+                    angles=[(math.radians(a), math.radians(b))
+                            for a, b in ((300, 355), (95, 150), (195, 240))],
+                    n_bumps=4, max_height=0.2, radius_range=(0.30, 0.40), min_height=0.16,
+                    lateral_tolerance=0.02, min_gap=0.04, max_slope=0.9)
+
+
+def paper_circle_terrain(seed: int) -> BumpTerrain:
+    """paper_circle's [terrain] table with its seed replaced."""
+    path = SCENARIOS / "paper_circle.toml"
+    data = read_toml(path, ScenarioError)
+    data["terrain"]["seed"] = seed
+    f = Fields(data, path, "", ScenarioError).table("terrain")
+    terrain = terrain_from_config(f, path.parent)
+    assert isinstance(terrain, BumpTerrain)
+    return terrain
+
+
+def check_track_bumps(t: BumpTerrain, radii, sectors, n_bumps: int, tol: float, gap: float,
+                      heights: tuple[float, float]) -> None:
+    """Each bump on a track within ``tol``, n_bumps per track, inside its sector's wedge,
+    no two supports within ``gap``, heights in range, flat outside the sectors."""
+    on = [min(range(len(radii)), key=lambda k: abs(math.hypot(b.x, b.y) - radii[k]))
+          for b in t.bumps]
+    assert [on.count(k) for k in range(len(radii))] == [n_bumps] * len(radii)
+    for b, k in zip(t.bumps, on):
+        rho, phi = math.hypot(b.x, b.y), math.atan2(b.y, b.x)
+        assert abs(rho - radii[k]) <= tol + 1e-12
+        assert heights[0] <= b.height <= heights[1]
+        inside = [(s, e) for s, e in sectors if (phi - s) % (2 * math.pi) <= e - s]
+        assert inside, "bump centre outside the sectors"
+        s, e = inside[0]
+        to_edges = ((phi - s) % (2 * math.pi), (e - phi) % (2 * math.pi))
+        if e - s < 2 * math.pi:   # a full ring has no edges
+            assert all(rho * math.sin(min(a, math.pi / 2)) >= b.radius - 1e-12
+                       for a in to_edges)
+    for i, p in enumerate(t.bumps):
+        for q in t.bumps[i + 1:]:
+            assert math.hypot(p.x - q.x, p.y - q.y) >= p.radius + q.radius + gap - 1e-12
+
+
+@pytest.mark.parametrize("seed", range(50))
+def test_paper_circle_bumps_lie_on_the_tracks_for_every_seed(seed):
+    t = paper_circle_terrain(seed)
+    radii = PAPER_TRACKS["track_radii"]
+    check_track_bumps(t, radii, PAPER_TRACKS["angles"], 4, 0.02, 0.04, (0.16, 0.2))
+    # along each track circle the ground reaches >= 15 cm (the wheels meet the bumps)
+    phi = np.linspace(0.0, 2 * np.pi, 36001)
+    for r in radii:
+        assert np.max(t.height(r * np.cos(phi), r * np.sin(phi))) >= 0.15
+    assert np.max(np.abs(t.height(*np.meshgrid(np.linspace(-3.6, 3.6, 181),
+                                               np.linspace(-3.6, 3.6, 181))))) <= 0.2
+
+
+def test_paper_circle_track_radii_are_the_runners_wheel_circles():
+    from hybrid_qp.sim.runner import Simulation, load_formulation, load_scenario
+
+    sim = Simulation(load_scenario("paper_circle"), load_formulation("paper_pinv"))
+    r, b = sim.scenario.path.radius, sim.track_width
+    assert PAPER_TRACKS["track_radii"] == pytest.approx((r - b / 2, r + b / 2), abs=1e-8)
+    assert sim.scenario.terrain.true.bumps == paper_circle_terrain(4).bumps
+
+
+def test_seed_sweep_scenarios_are_paper_circle_with_another_seed():
+    """benchmarks/scenarios/seeds/ (make_seed_scenarios.py) differ from paper_circle only in
+    the name and the terrain seed, and bench_seeds runs each with both formulations."""
+    from hybrid_qp.bench.config import load_bench
+
+    ref = read_toml(SCENARIOS / "paper_circle.toml", ScenarioError)
+    del ref["name"], ref["terrain"]["seed"]
+    files = sorted((SCENARIOS / "seeds").glob("*.toml"))
+    seeds = []
+    for path in files:
+        data = read_toml(path, ScenarioError)
+        seeds.append(data["terrain"].pop("seed"))
+        assert data.pop("name") == f"paper_circle_s{seeds[-1]:02d}" == path.stem
+        assert data == ref
+    assert len(set(seeds)) >= 10
+    runs = load_bench(Path(__file__).parent.parent / "benchmarks" / "bench_seeds.toml").runs()
+    assert sorted((r.scenario, r.formulation) for r in runs) == sorted(
+        (p.stem, f) for p in files for f in ("paper_pinv", "qp_qpsolvers_daqp"))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_track_bumps_place_for_any_seed(seed):
+    t = track_bumps(seed, **PAPER_TRACKS)
+    check_track_bumps(t, PAPER_TRACKS["track_radii"], PAPER_TRACKS["angles"], 4, 0.02, 0.04,
+                      (0.16, 0.2))
+    assert max(b.max_slope for b in t.bumps) <= 0.9 + 1e-12
+    assert t.bumps == track_bumps(seed, **PAPER_TRACKS).bumps
+
+
+def test_track_bumps_full_ring_and_wrapped_sector():
+    # the inner ring holds floor(2 pi / (2 asin(0.84 / (2 x 2.035)))) = 15 bumps of R = 0.40
+    ring = dict(PAPER_TRACKS, angles=[(0.0, 2 * math.pi)], n_bumps=15, max_slope=None)
+    for seed in range(20):
+        check_track_bumps(track_bumps(seed, **ring), ring["track_radii"], ring["angles"], 15,
+                          0.02, 0.04, (0.16, 0.2))
+    with pytest.raises(TerrainError, match="n_bumps: at most 15 bumps"):
+        track_bumps(0, **dict(ring, n_bumps=16))
+    # a sector across 0 rad is one arc: 0 rad is no edge (split there, each half of 17 deg
+    # would be narrower than the 2 x 11.3 deg of edge margins a 0.40 m bump needs)
+    for angles in ([(-0.3, 0.3)], [(2 * math.pi - 0.3, 2 * math.pi + 0.3)]):
+        wrap = dict(PAPER_TRACKS, angles=angles, n_bumps=1)
+        for seed in range(10):
+            check_track_bumps(track_bumps(seed, **wrap), wrap["track_radii"], angles, 1, 0.02,
+                              0.04, (0.16, 0.2))
+
+
+TRACK_ERRORS = [
+    ("n_bumps", dict(n_bumps=6), "at most 5 bumps of radius up to 0.4 m"),
+    ("track_radii", dict(track_radii=(2.0, 2.5)), "need 0.88 m"),
+    ("radius_range", dict(track_radii=(0.35,), lateral_tolerance=0.0), "do not fit on the track"),
+    ("max_slope", dict(max_slope=0.3), "needs a radius >= 0.9159 m"),
+    ("lateral_tolerance", dict(lateral_tolerance=3.0), "smallest track radius"),
+    ("track_radii", dict(track_radii=()), "non-empty list"),
+    ("min_height", dict(min_height=0.25), "max_height"),
+    ("angles[0]", dict(angles=[(1.0, 0.5)]), "start < end"),
+]
+
+
+@pytest.mark.parametrize("field,override,message", TRACK_ERRORS)
+def test_track_bumps_infeasible_names_the_parameter(field, override, message):
+    with pytest.raises(TerrainError) as exc:
+        track_bumps(0, **dict(PAPER_TRACKS, **override))
+    assert (exc.value.source, exc.value.field) == ("track_bumps", field)
+    assert message in str(exc.value)
+
+
+# ---------------------------------------------------------------------------------------
 # error: the planner's map error
 # ---------------------------------------------------------------------------------------
 def test_terrain_with_error_bounded_smooth_deterministic():
@@ -607,6 +743,13 @@ radius_range = [0.15, 0.35]
     assert t.bumps == ref.bumps
 
 
+def test_config_track_bumps_match_function():
+    t = paper_circle_terrain(4)
+    ref = track_bumps(4, **PAPER_TRACKS)
+    np.testing.assert_allclose([[b.x, b.y, b.height, b.radius] for b in t.bumps],
+                               [[b.x, b.y, b.height, b.radius] for b in ref.bumps], atol=1e-12)
+
+
 def test_config_grid_relative_to_base_dir(tmp_path):
     _, g = _bump_grid(0.1)
     (tmp_path / "maps").mkdir()
@@ -660,6 +803,15 @@ CONFIG_ERRORS = [
     ('kind = "bumps"\nseed = 1\nregion = [0, 1, 0, 1]\nn_bumps = 2\nmax_height = 0.1\n'
      'radius_range = [0.1, 0.2]\nkeep_flat_annuli = [[0, 0, 2, 1, 0, 1]]',
      "terrain.keep_flat_annuli[0]", "r_in < r_out"),
+    ('kind = "track_bumps"\nseed = 1\ntrack_radii = [2.0, 3.0]\nsectors = [[0.0, 0.5]]\n'
+     'n_bumps = 2\nmax_height = 0.2\nradius_range = [0.3, 0.4]', "terrain.n_bumps",
+     "at most 1 bumps"),
+    ('kind = "track_bumps"\nseed = 1\ntrack_radii = [2.0, 3.0]\nsectors = [[0.0, 1.5]]\n'
+     'n_bumps = 1\nmax_height = 0.2\nradius_range = [0.3, 0.6]', "terrain.track_radii",
+     "need 1.2 m"),
+    ('kind = "track_bumps"\nseed = 1\ntrack_radii = [2.0, 3.0]\nsectors = [[0.0, 1.5]]\n'
+     'n_bumps = 1\nmax_height = 0.2\nradius_range = [0.3, 0.4]\nradii = 2',
+     "terrain.radii", "unknown field"),
     ('kind = "grid"\nfile = "missing.csv"', "terrain.file", "missing.csv: file not found"),
     ('kind = "flat"\n[terrain.map_error]\namplitude = -1', "terrain.map_error.amplitude",
      "must be >= 0"),
@@ -744,7 +896,7 @@ def test_unknown_kind_lists_the_registered_kinds(ramp_kind, tmp_path):
         terrain_from_config(f, tmp_path)
     assert exc.value.field == "terrain.kind"
     assert str(exc.value).endswith("terrain.kind: unknown value 'hills'; expected one of: "
-                                   "flat, bumps, annulus_bumps, grid, test_ramp")
+                                   "flat, bumps, annulus_bumps, grid, track_bumps, test_ramp")
 
 
 def test_register_terrain_refuses_a_taken_or_empty_kind(ramp_kind):

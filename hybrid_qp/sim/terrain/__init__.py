@@ -10,15 +10,18 @@ One concept per module:
   :class:`FlatAnnulus`;
 * :mod:`~hybrid_qp.sim.terrain.generate`: random bump fields :func:`generate_bumps`,
   :func:`annulus_bumps`;
+* :mod:`~hybrid_qp.sim.terrain.track_bumps`: bumps on wheel track circles
+  :func:`track_bumps`, placed by construction (any seed);
 * :mod:`~hybrid_qp.sim.terrain.error`: :class:`TerrainWithError`, the planner's map error;
 * :mod:`~hybrid_qp.sim.terrain.grid`: :class:`GridTerrain` and the ``.npz``/``.npy``/
   ``.csv`` grid files;
 * :mod:`~hybrid_qp.sim.terrain.checks`: argument checks shared by the constructors;
 * :mod:`~hybrid_qp.sim.terrain.registry`: the ``kind`` name -> factory table
   (:func:`register_terrain`);
-* :mod:`~hybrid_qp.sim.terrain.bump_tables`: the TOML readers of the two bump kinds;
+* :mod:`~hybrid_qp.sim.terrain.bump_tables`: the TOML readers of the three bump kinds;
 * :mod:`~hybrid_qp.sim.terrain.config`: ``[terrain]`` tables -> :class:`TerrainMaps`
-  (registers the shipped kinds ``flat``, ``bumps``, ``annulus_bumps``, ``grid``).
+  (registers the shipped kinds ``flat``, ``bumps``, ``annulus_bumps``, ``grid``,
+  ``track_bumps``).
 
 A new terrain kind is one module (its terrain class and a ``factory(TerrainTable) ->
 Terrain``) plus one :func:`register_terrain` call.
@@ -64,6 +67,7 @@ from hybrid_qp.sim.terrain.registry import (
     TerrainTable,
     register_terrain,
 )
+from hybrid_qp.sim.terrain.track_bumps import track_bumps
 from hybrid_qp.sim.terrain.zones import FlatAnnulus, FlatDisc, FlatZone
 
 __all__ = [
@@ -77,6 +81,7 @@ __all__ = [
     "FlatZone",
     "generate_bumps",
     "annulus_bumps",
+    "track_bumps",
     "GridTerrain",
     "TerrainWithError",
     "TerrainMaps",

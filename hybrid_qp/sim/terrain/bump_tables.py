@@ -1,4 +1,4 @@
-"""The ``[terrain]`` tables of the two bump kinds, ``"bumps"`` and ``"annulus_bumps"``.
+"""The ``[terrain]`` tables of the bump kinds ``"bumps"``, ``"annulus_bumps"``, ``"track_bumps"``.
 
 Keys (lengths [m]; angles in the table's unit, converted with ``TerrainTable.angle_scale``)
 and their ranges (``E = MAX_TERRAIN_EXTENT = 1e4`` m, ``H = MAX_TERRAIN_HEIGHT = 10`` m):
@@ -18,6 +18,11 @@ and their ranges (``E = MAX_TERRAIN_EXTENT = 1e4`` m, ``H = MAX_TERRAIN_HEIGHT =
   ``seed``, ``center`` (default [0, 0]) in [-E, E], ``r_in`` [0, E], ``r_out`` (0, E],
   ``sectors = [[start, end], ...]`` (entries within two turns of 0) and the generated-bump
   keys above except ``region``.
+* ``kind = "track_bumps"`` (:func:`~hybrid_qp.sim.terrain.track_bumps.track_bumps`):
+  ``seed``, ``center`` (default [0, 0]) in [-E, E], ``track_radii = [r, ...]`` in (0, E],
+  ``sectors``, ``n_bumps`` (on each track), ``max_height``, ``radius_range`` as above,
+  optional ``min_height``, ``lateral_tolerance`` [0, E] (default 0), ``min_gap``, ``base``,
+  ``max_slope`` as above.
 
 A generator's argument error is reported as the table field behind the argument.
 """
@@ -40,9 +45,11 @@ from hybrid_qp.sim.terrain.bumps import (
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder
 from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, annulus_bumps, generate_bumps
 from hybrid_qp.sim.terrain.registry import TerrainTable
+from hybrid_qp.sim.terrain.track_bumps import track_bumps
 from hybrid_qp.sim.terrain.zones import FlatAnnulus
 
-__all__ = ["MAX_BUMP_TRIES", "MAX_SLOPE", "annulus_bumps_from_table", "bumps_from_table"]
+__all__ = ["MAX_BUMP_TRIES", "MAX_SLOPE", "annulus_bumps_from_table", "bumps_from_table",
+           "track_bumps_from_table"]
 
 MAX_BUMP_TRIES = 10**6
 """Largest ``max_tries`` a ``[terrain]`` table may ask for (bounds the generation time)."""
@@ -138,3 +145,24 @@ def annulus_bumps_from_table(table: TerrainTable) -> BumpTerrain:
     return annulus_bumps(seed, center, r_in, r_out, sectors,
                          errors=_field_error(f, {"angles": "sectors"}),
                          **_bump_args(f, table.angle_scale))
+
+
+def track_bumps_from_table(table: TerrainTable) -> BumpTerrain:
+    """The ``kind = "track_bumps"`` terrain: bumps on the wheel track circles, in sectors."""
+    f = table.fields
+    seed = f.int("seed", min=0, max=MAX_SEED)
+    center = f.vector("center", [0.0, 0.0], length=2, min=-_E, max=_E, unit="m")
+    radii = f.vector("track_radii", min=0.0, max=_E, unit="m")
+    sectors = _sectors(f, table.angle_scale)
+    return track_bumps(
+        seed, center, radii, sectors, errors=_field_error(f, {"angles": "sectors"}),
+        n_bumps=f.int("n_bumps", min=0, max=MAX_N_BUMPS),
+        max_height=f.float("max_height", min=0.0, strict_min=True, max=MAX_BUMP_HEIGHT),
+        radius_range=f.vector("radius_range", length=2, min=MIN_BUMP_RADIUS,
+                              max=MAX_BUMP_RADIUS, unit="m"),
+        min_height=f.float("min_height", 0.0, min=0.0, max=MAX_BUMP_HEIGHT, unit="m"),
+        lateral_tolerance=f.float("lateral_tolerance", 0.0, min=0.0, max=_E, unit="m"),
+        min_gap=f.float("min_gap", 0.0, min=0.0, max=_E, unit="m"),
+        base=f.float("base", 0.0, min=-_H, max=_H, unit="m"),
+        max_slope=(f.float("max_slope", min=0.0, strict_min=True, max=MAX_SLOPE)
+                   if f.has("max_slope") else None))

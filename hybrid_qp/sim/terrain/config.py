@@ -15,7 +15,11 @@ from pathlib import Path
 from hybrid_qp.config import MAX_SEED, Fields
 from hybrid_qp.exceptions import TerrainError
 from hybrid_qp.sim.terrain.base import MAX_TERRAIN_EXTENT, Terrain
-from hybrid_qp.sim.terrain.bump_tables import annulus_bumps_from_table, bumps_from_table
+from hybrid_qp.sim.terrain.bump_tables import (
+    annulus_bumps_from_table,
+    bumps_from_table,
+    track_bumps_from_table,
+)
 from hybrid_qp.sim.terrain.error import MAX_MAP_ERROR_MODES, TerrainWithError
 from hybrid_qp.sim.terrain.flat import flat_from_table
 from hybrid_qp.sim.terrain.grid import grid_from_table
@@ -30,6 +34,7 @@ register_terrain("flat", flat_from_table)
 register_terrain("bumps", bumps_from_table)
 register_terrain("annulus_bumps", annulus_bumps_from_table)
 register_terrain("grid", grid_from_table)
+register_terrain("track_bumps", track_bumps_from_table)
 
 
 @dataclass(frozen=True)
@@ -60,8 +65,8 @@ def terrain_maps_from_config(fields: Fields, base_dir: str | Path) -> TerrainMap
     Keys (lengths [m], angles [rad] or [deg] with ``angle_unit = "deg"``):
 
     * ``kind``: a registered kind; shipped: ``"flat"``
-      (:mod:`~hybrid_qp.sim.terrain.flat`), ``"bumps"`` | ``"annulus_bumps"``
-      (:mod:`~hybrid_qp.sim.terrain.bump_tables`), ``"grid"``
+      (:mod:`~hybrid_qp.sim.terrain.flat`), ``"bumps"`` | ``"annulus_bumps"`` |
+      ``"track_bumps"`` (:mod:`~hybrid_qp.sim.terrain.bump_tables`), ``"grid"``
       (:mod:`~hybrid_qp.sim.terrain.grid`); each module's docstring lists its keys.
     * ``map_error`` (optional, any kind): a number ``A`` [m], or a table ``{amplitude,
       seed = 0, wavelength = 1.0, n_modes = 4}``: the controller's map is then

@@ -33,7 +33,7 @@ from hybrid_qp.sim.terrain.bumps import (
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder, arg_error, check_seed, is_real
 from hybrid_qp.sim.terrain.zones import FlatAnnulus, FlatZone, flat_zones
 
-__all__ = ["MAX_N_BUMPS", "annulus_bumps", "generate_bumps"]
+__all__ = ["MAX_N_BUMPS", "annulus_bumps", "generate_bumps", "merge_sectors"]
 
 MAX_N_BUMPS = 1000
 """Most bumps a generator places (rejection sampling costs O(n_bumps^2) tries)."""
@@ -185,7 +185,7 @@ def generate_bumps(seed: int, *, region: Sequence[float], n_bumps: int, max_heig
     return _place_bumps(np.random.default_rng(seed), spec, sample, zones, err)
 
 
-def _merge_sectors(angles: Any, err: ArgErrorBuilder) -> list[tuple[float, float]]:
+def merge_sectors(angles: Any, err: ArgErrorBuilder) -> list[tuple[float, float]]:
     """Sectors as disjoint sorted intervals of [0, 2 pi]."""
     if not isinstance(angles, (list, tuple, np.ndarray)) or len(angles) == 0:
         raise err("angles", f"expected a non-empty list of (start, end) sectors, got "
@@ -263,7 +263,7 @@ def annulus_bumps(seed: int, center: Sequence[float], r_in: float, r_out: float,
         raise err("r_out", f"expected a finite number > r_in = {r_in}, got {r_out!r}", r_out)
     spec = _bump_spec(err, n_bumps, max_height, radius_range, min_height, dip_fraction,
                       min_gap, base, max_tries, max_slope)
-    sectors = _merge_sectors(angles, err)
+    sectors = merge_sectors(angles, err)
     cx, cy = float(c[0]), float(c[1])
     r_in, r_out = float(r_in), float(r_out)
     # The complementary sectors of the annulus stay flat.
