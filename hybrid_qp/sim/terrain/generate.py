@@ -5,8 +5,9 @@ Two generators, deterministic from a seed (``numpy.random.default_rng``):
 :func:`annulus_bumps` (centres uniform in area over angular sectors of an annulus, the rest of
 the annulus flat). Both keep every bump support out of the keep-flat zones
 (:mod:`hybrid_qp.sim.terrain.zones`) and out of every other bump, so ``|h - base| <=
-max_height`` holds everywhere. Lengths [m], angles [rad] (polar angles about the annulus
-centre, counter-clockwise from +x).
+max_height`` holds everywhere. :func:`bump_sizes` validates the size arguments that every
+bump generator shares (:mod:`~hybrid_qp.sim.terrain.track_bumps` too). Lengths [m], angles
+[rad] (polar angles about the annulus centre, counter-clockwise from +x).
 
 Bad arguments raise :class:`~hybrid_qp.exceptions.TerrainError` naming the function and the
 argument; a caller that reads the arguments from a file passes ``errors`` (an
@@ -33,37 +34,46 @@ from hybrid_qp.sim.terrain.bumps import (
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder, arg_error, check_seed, is_real
 from hybrid_qp.sim.terrain.zones import FlatAnnulus, FlatZone, flat_zones
 
-__all__ = ["MAX_N_BUMPS", "annulus_bumps", "generate_bumps", "merge_sectors"]
+__all__ = ["MAX_N_BUMPS", "BumpSizes", "annulus_bumps", "bump_sizes", "generate_bumps",
+           "merge_sectors"]
 
 MAX_N_BUMPS = 1000
 """Most bumps a generator places (rejection sampling costs O(n_bumps^2) tries)."""
 
 
 @dataclass(frozen=True)
-class _BumpSpec:
-    """Validated size arguments of a generator (lengths [m]; ``max_slope`` [m/m])."""
+class BumpSizes:
+    """Validated size arguments of a bump generator (lengths [m]; ``max_slope`` [m/m]).
+
+    Attributes:
+        n_bumps: Number of bumps, in ``[0, MAX_N_BUMPS]``.
+        max_height: Largest bump magnitude, in ``(0, MAX_BUMP_HEIGHT]``.
+        min_height: Smallest bump magnitude, in ``[0, max_height]``.
+        radius_range: (r_min, r_max) support radii, within ``[MIN_BUMP_RADIUS,
+            MAX_BUMP_RADIUS]``.
+        min_gap: Extra clearance between bump supports (>= 0).
+        base: Height of the flat parts.
+        max_slope: Optional bound on every bump's steepest slope (> 0).
+    """
 
     n_bumps: int
     max_height: float
     min_height: float
     radius_range: tuple[float, float]
-    dip_fraction: float
     min_gap: float
     base: float
-    max_tries: int
     max_slope: float | None
 
 
-def _bump_spec(err: ArgErrorBuilder, n_bumps: Any, max_height: Any, radius_range: Any,
-               min_height: Any, dip_fraction: Any, min_gap: Any, base: Any, max_tries: Any,
-               max_slope: Any) -> _BumpSpec:
-    """The validated bump-size arguments shared by both generators."""
+def bump_sizes(err: ArgErrorBuilder, n_bumps: Any, max_height: Any, radius_range: Any,
+               min_height: Any, min_gap: Any, base: Any, max_slope: Any) -> BumpSizes:
+    """The validated bump-size arguments shared by the generators (errors built by ``err``)."""
     if not isinstance(n_bumps, (int, np.integer)) or isinstance(n_bumps, bool) or n_bumps < 0:
         raise err("n_bumps", f"expected a non-negative integer, got {n_bumps!r}", n_bumps)
     if n_bumps > MAX_N_BUMPS:
         raise err("n_bumps", f"must be <= {MAX_N_BUMPS}, got {n_bumps!r}", n_bumps)
     for name, v in (("max_height", max_height), ("min_height", min_height),
-                    ("dip_fraction", dip_fraction), ("min_gap", min_gap), ("base", base)):
+                    ("min_gap", min_gap), ("base", base)):
         if not is_real(v):
             raise err(name, f"expected a finite number, got {v!r}", v)
     if not 0.0 < max_height <= MAX_BUMP_HEIGHT:
@@ -72,8 +82,6 @@ def _bump_spec(err: ArgErrorBuilder, n_bumps: Any, max_height: Any, radius_range
     if not 0.0 <= min_height <= max_height:
         raise err("min_height", f"must be in [0, max_height = {max_height}] m, got "
                   f"{min_height!r}", min_height)
-    if not 0.0 <= dip_fraction <= 1.0:
-        raise err("dip_fraction", f"must be in [0, 1], got {dip_fraction!r}", dip_fraction)
     if min_gap < 0.0:
         raise err("min_gap", f"must be >= 0, got {min_gap!r}", min_gap)
     rr = tuple(radius_range) if isinstance(radius_range, (tuple, list, np.ndarray)) else ()
@@ -85,18 +93,29 @@ def _bump_spec(err: ArgErrorBuilder, n_bumps: Any, max_height: Any, radius_range
                   f"m, got {radius_range!r}", radius_range)
     if max_slope is not None and (not is_real(max_slope) or max_slope <= 0.0):
         raise err("max_slope", f"expected a finite number > 0, got {max_slope!r}", max_slope)
+    return BumpSizes(int(n_bumps), float(max_height), float(min_height),
+                     (float(rr[0]), float(rr[1])), float(min_gap), float(base),
+                     None if max_slope is None else float(max_slope))
+
+
+def _sampling_args(err: ArgErrorBuilder, dip_fraction: Any, max_tries: Any,
+                   n_bumps: int) -> tuple[float, int]:
+    """The validated ``(dip_fraction, max_tries)`` of rejection sampling."""
+    if not is_real(dip_fraction):
+        raise err("dip_fraction", f"expected a finite number, got {dip_fraction!r}",
+                  dip_fraction)
+    if not 0.0 <= dip_fraction <= 1.0:
+        raise err("dip_fraction", f"must be in [0, 1], got {dip_fraction!r}", dip_fraction)
     if max_tries is None:
         max_tries = 1000 + 200 * int(n_bumps)
     if not isinstance(max_tries, (int, np.integer)) or isinstance(max_tries, bool) \
             or max_tries < 1:
         raise err("max_tries", f"expected a positive integer, got {max_tries!r}", max_tries)
-    return _BumpSpec(int(n_bumps), float(max_height), float(min_height),
-                     (float(rr[0]), float(rr[1])), float(dip_fraction), float(min_gap),
-                     float(base), int(max_tries),
-                     None if max_slope is None else float(max_slope))
+    return float(dip_fraction), int(max_tries)
 
 
-def _place_bumps(rng: np.random.Generator, spec: _BumpSpec,
+def _place_bumps(rng: np.random.Generator, spec: BumpSizes, dip_fraction: float,
+                 max_tries: int,
                  sample_centre: Callable[[np.random.Generator], tuple[float, float]],
                  zones: Sequence[FlatZone], err: ArgErrorBuilder) -> BumpTerrain:
     """Rejection sampling of non-overlapping bumps that keep out of the flat zones.
@@ -110,9 +129,9 @@ def _place_bumps(rng: np.random.Generator, spec: _BumpSpec,
     tries = 0
     rmin, rmax = spec.radius_range
     while len(bumps) < spec.n_bumps:
-        if tries >= spec.max_tries:
+        if tries >= max_tries:
             raise err("n_bumps", f"placed only {len(bumps)} of {spec.n_bumps} bumps in "
-                      f"{spec.max_tries} tries: the region is too small for the radii, or "
+                      f"{max_tries} tries: the region is too small for the radii, or "
                       "the flat zones/min_gap leave too little room", spec.n_bumps)
         tries += 1
         r = float(rng.uniform(rmin, rmax))
@@ -127,7 +146,7 @@ def _place_bumps(rng: np.random.Generator, spec: _BumpSpec,
             if top < spec.min_height:
                 continue
         mag = float(rng.uniform(spec.min_height, top))
-        sign = -1.0 if rng.random() < spec.dip_fraction else 1.0
+        sign = -1.0 if rng.random() < dip_fraction else 1.0
         bumps.append(Bump(cx, cy, sign * mag, r))
     return BumpTerrain(bumps, spec.base)
 
@@ -174,15 +193,16 @@ def generate_bumps(seed: int, *, region: Sequence[float], n_bumps: int, max_heig
             or not reg[2] < reg[3]):
         raise err("region", "expected (xmin, xmax, ymin, ymax) with xmin < xmax and "
                   f"ymin < ymax, got {region!r}", region)
-    spec = _bump_spec(err, n_bumps, max_height, radius_range, min_height, dip_fraction,
-                      min_gap, base, max_tries, max_slope)
+    spec = bump_sizes(err, n_bumps, max_height, radius_range, min_height, min_gap, base,
+                      max_slope)
+    dip, tries = _sampling_args(err, dip_fraction, max_tries, spec.n_bumps)
     zones = flat_zones(keep_flat, err)
     x0, x1, y0, y1 = (float(v) for v in reg)
 
     def sample(rng: np.random.Generator) -> tuple[float, float]:
         return float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1))
 
-    return _place_bumps(np.random.default_rng(seed), spec, sample, zones, err)
+    return _place_bumps(np.random.default_rng(seed), spec, dip, tries, sample, zones, err)
 
 
 def merge_sectors(angles: Any, err: ArgErrorBuilder) -> list[tuple[float, float]]:
@@ -261,8 +281,9 @@ def annulus_bumps(seed: int, center: Sequence[float], r_in: float, r_out: float,
         raise err("r_in", f"expected a finite number >= 0, got {r_in!r}", r_in)
     if not is_real(r_out) or r_out <= r_in:
         raise err("r_out", f"expected a finite number > r_in = {r_in}, got {r_out!r}", r_out)
-    spec = _bump_spec(err, n_bumps, max_height, radius_range, min_height, dip_fraction,
-                      min_gap, base, max_tries, max_slope)
+    spec = bump_sizes(err, n_bumps, max_height, radius_range, min_height, min_gap, base,
+                      max_slope)
+    dip, tries = _sampling_args(err, dip_fraction, max_tries, spec.n_bumps)
     sectors = merge_sectors(angles, err)
     cx, cy = float(c[0]), float(c[1])
     r_in, r_out = float(r_in), float(r_out)
@@ -281,5 +302,5 @@ def annulus_bumps(seed: int, center: Sequence[float], r_in: float, r_out: float,
         rho = math.sqrt(float(rng.uniform(r_in**2, r_out**2)))  # uniform in area
         return cx + rho * math.cos(phi), cy + rho * math.sin(phi)
 
-    return _place_bumps(np.random.default_rng(seed), spec, sample, zones, err)
+    return _place_bumps(np.random.default_rng(seed), spec, dip, tries, sample, zones, err)
 

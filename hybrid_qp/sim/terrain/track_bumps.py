@@ -27,16 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from hybrid_qp.sim.terrain.bumps import (
-    BUMP_SLOPE_FACTOR,
-    MAX_BUMP_HEIGHT,
-    MAX_BUMP_RADIUS,
-    MIN_BUMP_RADIUS,
-    Bump,
-    BumpTerrain,
-)
+from hybrid_qp.sim.terrain.bumps import BUMP_SLOPE_FACTOR, Bump, BumpTerrain
 from hybrid_qp.sim.terrain.checks import ArgErrorBuilder, arg_error, check_seed, is_real
-from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, merge_sectors
+from hybrid_qp.sim.terrain.generate import MAX_N_BUMPS, bump_sizes, merge_sectors
 
 __all__ = ["track_bumps", "track_sectors"]
 
@@ -131,47 +124,26 @@ def track_bumps(seed: int, center: Sequence[float], track_radii: Sequence[float]
     if not radii or not all(is_real(v) and v > 0.0 for v in radii):
         raise err("track_radii", f"expected a non-empty list of radii > 0 [m], got "
                   f"{track_radii!r}", track_radii)
-    if not isinstance(n_bumps, (int, np.integer)) or isinstance(n_bumps, bool) or n_bumps < 0:
-        raise err("n_bumps", f"expected a non-negative integer, got {n_bumps!r}", n_bumps)
-    if n_bumps * len(radii) > MAX_N_BUMPS:
+    sizes = bump_sizes(err, n_bumps, max_height, radius_range, min_height, min_gap, base,
+                       max_slope)
+    if sizes.n_bumps * len(radii) > MAX_N_BUMPS:
         raise err("n_bumps", f"n_bumps x tracks must be <= {MAX_N_BUMPS}, got {n_bumps!r} x "
                   f"{len(radii)}", n_bumps)
-    for name, v in (("max_height", max_height), ("min_height", min_height),
-                    ("lateral_tolerance", lateral_tolerance), ("min_gap", min_gap),
-                    ("base", base)):
-        if not is_real(v):
-            raise err(name, f"expected a finite number, got {v!r}", v)
-    if not 0.0 < max_height <= MAX_BUMP_HEIGHT:
-        raise err("max_height", f"must be in (0, {MAX_BUMP_HEIGHT}] m, got {max_height!r}",
-                  max_height)
-    if not 0.0 <= min_height <= max_height:
-        raise err("min_height", f"must be in [0, max_height = {max_height}] m, got "
-                  f"{min_height!r}", min_height)
-    if lateral_tolerance < 0.0:
-        raise err("lateral_tolerance", f"must be >= 0, got {lateral_tolerance!r}",
-                  lateral_tolerance)
-    if min_gap < 0.0:
-        raise err("min_gap", f"must be >= 0, got {min_gap!r}", min_gap)
+    if not is_real(lateral_tolerance) or lateral_tolerance < 0.0:
+        raise err("lateral_tolerance", f"expected a finite number >= 0, got "
+                  f"{lateral_tolerance!r}", lateral_tolerance)
     if lateral_tolerance >= min(radii):
         raise err("lateral_tolerance", f"must be < the smallest track radius {min(radii)} m, "
                   f"got {lateral_tolerance!r}", lateral_tolerance)
-    rr = tuple(radius_range) if isinstance(radius_range, (tuple, list, np.ndarray)) else ()
-    if (len(rr) != 2 or not all(is_real(v) for v in rr)
-            or not MIN_BUMP_RADIUS <= rr[0] <= rr[1] <= MAX_BUMP_RADIUS):
-        raise err("radius_range", f"expected (r_min, r_max) with {MIN_BUMP_RADIUS} <= r_min "
-                  f"<= r_max <= {MAX_BUMP_RADIUS} m, got {radius_range!r}", radius_range)
-    r_lo, r_hi = float(rr[0]), float(rr[1])
-    if max_slope is not None:
-        if not is_real(max_slope) or max_slope <= 0.0:
-            raise err("max_slope", f"expected a finite number > 0, got {max_slope!r}",
-                      max_slope)
-        r_lo = max(r_lo, float(min_height) * BUMP_SLOPE_FACTOR / float(max_slope))
+    r_lo, r_hi = sizes.radius_range
+    if sizes.max_slope is not None:
+        r_lo = max(r_lo, sizes.min_height * BUMP_SLOPE_FACTOR / sizes.max_slope)
         if r_lo > r_hi:
             raise err("max_slope", f"a bump of min_height = {min_height} m needs a radius >= "
                       f"{r_lo:.4g} m at this slope, above radius_range's {r_hi} m",
                       max_slope)
     arcs = track_sectors(angles, err)
-    tol, gap = float(lateral_tolerance), float(min_gap)
+    tol, gap = float(lateral_tolerance), sizes.min_gap
     radii = sorted(float(v) for v in radii)
     for a, b in zip(radii, radii[1:]):
         if b - a < 2.0 * (r_hi + tol) + gap:
@@ -188,7 +160,7 @@ def track_bumps(seed: int, center: Sequence[float], track_radii: Sequence[float]
         probe = _Track(radius, radius - tol, [])
         cap = [_capacity(e - s, full, probe.spacing(r_hi, r_hi, gap), probe.margin(r_hi))
                for s, e in arcs]
-        if sum(cap) < n_bumps:
+        if sum(cap) < sizes.n_bumps:
             raise err("n_bumps", f"at most {sum(cap)} bumps of radius up to {r_hi} m (min_gap "
                       f"{gap} m) fit in the sectors on the track of radius {radius} m, asked "
                       f"for {n_bumps}", n_bumps)
@@ -199,7 +171,7 @@ def track_bumps(seed: int, center: Sequence[float], track_radii: Sequence[float]
     bumps: list[Bump] = []
     for track in tracks:
         counts = [0] * len(arcs)
-        for _ in range(int(n_bumps)):   # deal each bump to a sector with room left
+        for _ in range(sizes.n_bumps):   # deal each bump to a sector with room left
             room = np.array([cap - n for cap, n in zip(track.capacity, counts)], dtype=float)
             counts[int(rng.choice(len(arcs), p=room / room.sum()))] += 1
         for (start, end), n in zip(arcs, counts):
@@ -218,10 +190,10 @@ def track_bumps(seed: int, center: Sequence[float], track_radii: Sequence[float]
                 rng.uniform(0.0, spare, n))
             rho = track.radius + rng.uniform(-tol, tol, n)
             for k in range(n):
-                top = float(max_height)
-                if max_slope is not None:
-                    top = min(top, float(max_slope) * R[k] / BUMP_SLOPE_FACTOR)
-                height = float(rng.uniform(float(min_height), top))
+                top = sizes.max_height
+                if sizes.max_slope is not None:
+                    top = min(top, sizes.max_slope * R[k] / BUMP_SLOPE_FACTOR)
+                height = float(rng.uniform(sizes.min_height, top))
                 bumps.append(Bump(cx + float(rho[k] * math.cos(phi[k])),
                                   cy + float(rho[k] * math.sin(phi[k])), height, float(R[k])))
-    return BumpTerrain(bumps, float(base))
+    return BumpTerrain(bumps, sizes.base)
