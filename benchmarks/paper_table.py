@@ -28,9 +28,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     ms = {f: json.loads((RUNS / f"paper_circle-{f}-r1" / "metrics.json").read_text())
           for f in args.formulations}
+    def mm(x: float | None) -> str:
+        return "n/a" if x is None else f"{1000 * x:.1f}"
+
+    def high(m: dict) -> str:
+        h = m.get("highest_terrain_m") or {}
+        return " / ".join("n/a" if h.get(s) is None else f"{100 * h[s]:.1f}"
+                          for s in ("left", "right"))
+
     rows = [
-        ("circle completed", "yes", lambda m: f"{m['status']} ({m['circle_fraction']:.3f})",
-         "yes"),
+        ("run status (validity checks)", "-",
+         lambda m: m["status"] + (f": {', '.join(m['violations'])}" if m.get("violations")
+                                  else ""), "completed"),
+        ("circle completed (laps)", "yes", lambda m: f"{m['circle_fraction']:.3f}", "1"),
         ("max path error of the wheels/feet [cm]", "~5",
          lambda m: f"{100 * m['path_error_max_m']:.1f}", "<= 5"),
         ("RMS path error [cm]", "-", lambda m: f"{100 * m['path_error_rms_m']:.1f}", "-"),
@@ -43,11 +53,24 @@ def main(argv: list[str] | None = None) -> int:
         ("joint-limit violations (steps)", "-", lambda m: f"{m['limit_violation_steps']}", "0"),
         ("min tip-over margin (min lambda_i), tip-overs", "-",
          lambda m: f"{m['min_margin']:.3f}, {m['tip_over_events']}", "> 0, 0"),
+        ("joint-rate saturations (steps), worst commanded / limit", "-",
+         lambda m: f"{m.get('rate_violation_steps')}, {m.get('rate_worst_ratio') or 0:.2f}",
+         "0"),
+        ("max penetration / max hover of carrying contacts [mm]", "-",
+         lambda m: f"{mm(m.get('max_penetration_m'))} / {mm(m.get('max_hover_m'))}",
+         "<= 2 / <= 2"),
+        ("max one-step body jump beyond commanded [mm], [deg]", "-",
+         lambda m: f"{mm(m.get('max_body_jump_m'))}, {m.get('max_body_jump_deg') or 0:.2f}",
+         "<= 5, <= 0.5"),
+        ("highest terrain met by carrying contacts, left / right track [cm]", "~20",
+         high, ">= 15"),
     ]
     cmd = "python benchmarks/paper_table.py " + " ".join(argv if argv is not None
                                                          else sys.argv[1:])
     head = "| quantity | paper | " + " | ".join(f"{f} (ours)" for f in ms) + " | QP target |"
-    lines = [f"Command: `{cmd}` (after `hybrid-qp bench benchmarks/bench_paper.toml`)", "",
+    lines = [f"Command: `{cmd}` (after `hybrid-qp bench benchmarks/bench_paper.toml`); "
+             "validity metrics and thresholds: `hybrid_qp/metrics.py`, `hybrid_qp/validity.py`",
+             "",
              head, "|---|---:|" + "---:|" * len(ms) + "---:|"]
     for name, paper, fmt, target in rows:
         lines.append(f"| {name} | {paper} | " + " | ".join(fmt(m) for m in ms.values())
