@@ -3,11 +3,12 @@
 # with the package installed: pip install -e ".[dev,bench]").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack
+rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack benchmarks/results/seeds
 hybrid-qp bench benchmarks/bench_paper.toml --no-progress
 hybrid-qp bench benchmarks/bench_short.toml --no-progress
 hybrid-qp bench benchmarks/bench_faults.toml --no-progress
 hybrid-qp bench benchmarks/bench_offtrack.toml --no-progress
+hybrid-qp bench benchmarks/bench_seeds.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
 python benchmarks/bad_inputs_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp analyze > benchmarks/results/analyze.txt
