@@ -30,6 +30,7 @@ __all__ = [
     "DirectoryLock",
     "check_new_file",
     "check_output_path",
+    "check_replaceable",
     "starts_with",
     "json_marker",
     "made_by_us",
@@ -203,6 +204,44 @@ class DirectoryLock:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+
+
+def check_replaceable(path: Path, action: str, *, ours: Callable[[Path], bool],
+                      own: Callable[[str], bool], force: bool, kind: str, writer: str,
+                      what: str) -> bool:
+    """Refuse an existing directory ``path`` unless it is this program's and ``force`` is given.
+
+    ``ours(path)`` recognises the program's output (e.g. :func:`made_by_us`), ``own(name)``
+    the entries it writes; ``kind`` names that output in messages (``"run directory"``),
+    ``writer`` what writes it (``"run"``), ``what`` what an existing one holds (``"an
+    earlier run"``). Nothing is removed here: the caller removes with
+    :func:`remove_own_directory` when this returns True.
+
+    Returns:
+        False when ``path`` does not exist or is an empty directory (nothing to lose), True
+        when it holds only this program's output, unlocked, which ``force`` replaces.
+
+    Raises:
+        OutputError: a link, a file, a foreign or locked directory, or no ``force``.
+    """
+    if not (path.exists() or path.is_symlink()):
+        return False
+    if path.is_symlink():
+        raise OutputError(path, action, "it exists as a symbolic link; name a new directory")
+    if not path.is_dir():
+        raise OutputError(path, action, "it exists and is not a directory")
+    if not any(path.iterdir()):  # an empty directory holds nothing to lose
+        return False
+    if not ours(path):
+        raise OutputError(path, action, f"it exists and is not a {kind} of hybrid_qp; name a "
+                                        "new directory")
+    if DirectoryLock.is_locked(path):
+        raise OutputError(path, action, f"another {writer} is writing it")
+    if not force:
+        raise OutputError(path, action, f"it holds {what}; pass --force to replace it (or name "
+                                        "a new directory)")
+    remove_own_directory(path, own, action, dry_run=True)
+    return True
 
 
 def check_new_file(path: str | Path, action: str, *, force: bool,

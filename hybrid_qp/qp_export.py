@@ -42,6 +42,7 @@ from hybrid_qp.exceptions import FormulationError, OutputError
 from hybrid_qp.output import (
     DirectoryLock,
     check_output_path,
+    check_replaceable,
     json_marker,
     made_by_us,
     remove_own_directory,
@@ -182,17 +183,10 @@ def _prepare_out(out_dir: str | Path, force: bool) -> Path:
     """The export directory, new or (with ``force``) an earlier export emptied of its files."""
     action = "write the QP export"
     out = check_output_path(out_dir, action)
-    if out.is_symlink() or (out.exists() and not out.is_dir()):
-        raise OutputError(out, action, "it exists and is not a directory")
-    if out.exists() and any(out.iterdir()):  # an empty directory holds nothing to lose
-        if not made_by_us(out, INDEX_JSON, json_marker("steps")):
-            raise OutputError(out, action, "it exists and is not a QP export of hybrid_qp; "
-                                           "name a new directory")
-        if DirectoryLock.is_locked(out):
-            raise OutputError(out, action, "another export is writing it")
-        if not force:
-            raise OutputError(out, action, "it holds an earlier export; pass --force to "
-                                           "replace it (or name a new directory)")
+    if check_replaceable(out, action, ours=lambda d: made_by_us(d, INDEX_JSON,
+                                                                 json_marker("steps")),
+                         own=_own_entry, force=force, kind="QP export", writer="export",
+                         what="an earlier export"):
         remove_own_directory(out, _own_entry, action)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -27,6 +27,7 @@ from hybrid_qp.exceptions import OutputError
 from hybrid_qp.output import (
     DirectoryLock,
     check_output_path,
+    check_replaceable,
     made_by_us,
     own_names,
     remove_own_directory,
@@ -118,27 +119,11 @@ class RunWriter:
         self._last_flush = time.perf_counter()
         self.rows = 0
 
-    def _check_replaceable(self, path: Path, what: str) -> None:
+    def _check_replaceable(self, path: Path, what: str) -> bool:
         """Refuse an existing ``path`` unless it is a run directory that ``force`` replaces."""
-        action = "write the run directory"
-        if not (path.exists() or path.is_symlink()):
-            return
-        if path.is_symlink():
-            raise OutputError(path, action, "it exists as a symbolic link; name a new "
-                                            "directory")
-        if not path.is_dir():
-            raise OutputError(path, action, "it exists and is not a directory")
-        if not any(path.iterdir()):  # an empty directory holds nothing to lose
-            return
-        if not is_run_directory(path):
-            raise OutputError(path, action, "it exists and is not a run directory of "
-                                            "hybrid_qp; name a new directory")
-        if DirectoryLock.is_locked(path):
-            raise OutputError(path, action, "another run is writing it")
-        if not self.force:
-            raise OutputError(path, action, f"it holds {what}; pass --force to replace it "
-                                            "(or name a new directory)")
-        remove_own_directory(path, OWN_ENTRY, action, dry_run=True)
+        return check_replaceable(path, "write the run directory", ours=is_run_directory,
+                                 own=OWN_ENTRY, force=self.force, kind="run directory",
+                                 writer="run", what=what)
 
     def _make_partial(self) -> DirectoryLock:
         """Create and lock ``<out>.partial`` (replacing a stale one only with ``force``)."""
@@ -156,8 +141,10 @@ class RunWriter:
             try:
                 p.mkdir()
             except FileExistsError:
-                self._check_replaceable(p, "the partial files of an interrupted run")
-                remove_own_directory(p, OWN_ENTRY, action)
+                if self._check_replaceable(p, "the partial files of an interrupted run"):
+                    remove_own_directory(p, OWN_ENTRY, action)
+                else:  # an empty directory
+                    p.rmdir()
                 continue
             except OSError as exc:
                 raise OutputError(p, action, exc.strerror or str(exc)) from None
@@ -209,8 +196,7 @@ class RunWriter:
         try:
             self._close_csv()
             self.write_info(info)
-            if self.out_dir.exists() or self.out_dir.is_symlink():
-                self._check_replaceable(self.out_dir, "an earlier run")
+            if self._check_replaceable(self.out_dir, "an earlier run"):
                 remove_own_directory(self.out_dir, OWN_ENTRY, "replace the run directory")
             os.replace(self.partial_dir, self.out_dir)
         except OSError as exc:
