@@ -19,8 +19,8 @@ from typing import Any
 
 from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.control.formulation import FormulationConfig, load_formulation
-from hybrid_qp.metrics import write_metrics
-from hybrid_qp.rundir import METRICS_JSON, RUN_JSON, read_run_info
+from hybrid_qp.metrics import compute_metrics
+from hybrid_qp.rundir import METRICS_JSON, RUN_JSON, load_run, read_run_info
 from hybrid_qp.sim.runner import run
 from hybrid_qp.sim.scenario import Scenario, load_scenario
 from hybrid_qp.validity import verdict
@@ -54,10 +54,9 @@ def run_experiment(scenario: str | Path | Scenario,
     res = run(sc, formulation, out_dir, duration=duration, progress=progress, force=force)
     status = res.status
     try:
-        metrics = write_metrics(res.out_dir)
+        metrics = compute_metrics(load_run(res.out_dir))
     except Exception as exc:  # noqa: BLE001 - a metrics bug must not lose a finished run
         metrics = {"metrics_error": f"{type(exc).__name__}: {exc}"}
-        write_json_atomic(res.out_dir / METRICS_JSON, metrics)
     if status == "completed":
         judged: dict[str, Any]
         if "metrics_error" in metrics:
@@ -73,11 +72,11 @@ def run_experiment(scenario: str | Path | Scenario,
                                             for d in v.violations},
                       "not_checked": list(v.not_checked)}
             metrics.update(judged)
-            write_json_atomic(res.out_dir / METRICS_JSON, metrics)
         info = read_run_info(res.out_dir)
         info.update(judged)
         write_json_atomic(res.out_dir / RUN_JSON, info)
         status = judged["status"]
+    write_json_atomic(res.out_dir / METRICS_JSON, metrics)
     return ExperimentResult(res.out_dir, status, res.steps, res.wall_time, metrics)
 
 
