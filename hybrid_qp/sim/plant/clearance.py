@@ -7,7 +7,7 @@ upward normal ``n = unit(-dh/dx, -dh/dy, 1)`` there,
 
     c = o - r * unit(n - (n.a) a),      n = n(c_x, c_y)
 
-(the fixed point of :mod:`~hybrid_qp.sim.plant.contact`, here started from ``e_z`` on
+(the plant's :func:`~hybrid_qp.sim.plant.contact.disc_fixed_point`, here started from ``e_z`` on
 every call, so it does not touch the plant's own warm starts). For a leg without a wheel
 the point is the leg-end origin. The clearance is ``c_z - h(c_x, c_y)`` [m]: positive
 above the terrain, negative inside it (penetration); ``terrain_z`` is ``h(c_x, c_y)`` [m].
@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 
 from hybrid_qp.robot.model import KinematicsModel
-from hybrid_qp.sim.plant.contact import E3, NORMAL_TOL
-from hybrid_qp.sim.terrain import Terrain, surface_normal
+from hybrid_qp.sim.plant.contact import E3, disc_fixed_point
+from hybrid_qp.sim.terrain import Terrain
 
 __all__ = ["Clearance", "CLEARANCE_ITER", "disc_lowest_points", "leg_clearance"]
 
@@ -48,18 +48,9 @@ class Clearance:
 def disc_lowest_points(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
                        radii: np.ndarray) -> np.ndarray:
     """(k, 3) lowest points of discs (module docstring) with hubs (k, 3), unit axles (k, 3)
-    and radii (k,) [m]; stops when the normal changes by less than ``NORMAL_TOL``."""
-    n = np.tile(E3, (len(hubs), 1))
-    c = hubs
-    for _ in range(CLEARANCE_ITER):
-        Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
-        c = hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
-        nn = surface_normal(*terrain.gradient(c[:, 0], c[:, 1]))
-        done = float(np.max(np.abs(nn - n))) < NORMAL_TOL
-        n = nn
-        if done:
-            break
-    return c
+    and radii (k,) [m], started from ``e_z`` (:func:`.contact.disc_fixed_point`)."""
+    return disc_fixed_point(terrain, hubs, axles, radii, np.tile(E3, (len(hubs), 1)),
+                            CLEARANCE_ITER)[0]
 
 
 def leg_clearance(model: KinematicsModel, terrain: Terrain, qj: np.ndarray,

@@ -57,7 +57,7 @@ from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.state import PlantState
 from hybrid_qp.sim.terrain import Terrain, surface_normal
 
-__all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "tangent_bases"]
+__all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "disc_fixed_point", "tangent_bases"]
 
 E3 = np.array([0.0, 0.0, 1.0])
 NORMAL_TOL = 1e-6  # wheel contact fixed point: normal change [-] at which it stops
@@ -96,6 +96,34 @@ class Stance:
     @property
     def k(self) -> int:
         return int(self.legs.size)
+
+
+def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
+                     n0: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Rim points (k, 3) of discs extremal along the terrain normal there, and the normals.
+
+    Fixed point ``c = o - r unit(n - (n.a) a)``, ``n = n(c)`` from normals ``n0`` (k, 3),
+    for hubs ``o`` (k, 3), unit axles ``a`` (k, 3) and radii ``r`` (k,) [m]; stops when the
+    normal changes by less than :data:`NORMAL_TOL` (``converged``), else after
+    ``iterations`` passes. ``c`` is the last pass's point, ``n`` the normal evaluated there.
+    """
+    n = n0
+    c = hubs
+    for _ in range(iterations):
+        c = _rim_point(hubs, axles, radii, n)
+        nn = surface_normal(*terrain.gradient(c[:, 0], c[:, 1]))
+        same = float(np.max(np.abs(nn - n))) < NORMAL_TOL
+        n = nn
+        if same:
+            return c, n, True
+    return c, n, False
+
+
+def _rim_point(hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
+               n: np.ndarray) -> np.ndarray:
+    """``o - r unit(n - (n.a) a)``: each disc's rim point extremal along ``n``."""
+    Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
+    return hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
 
 
 def tangent_bases(N: np.ndarray) -> np.ndarray:
@@ -200,19 +228,10 @@ class Contacts:
         :data:`NORMAL_TOL`. ``c`` is extremal along ``n``, so the gap is stationary in the
         rim angle: a normal error ``dn`` changes it by only ``r dn^2 / 2`` (< 1e-13 m).
         """
-        n = self.n_est[legs]
-        c = hubs
-        for _ in range(self.contact_iter):
-            Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
-            c = hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
-            nn = surface_normal(*self.terrain.gradient(c[:, 0], c[:, 1]))
-            same = float(np.max(np.abs(nn - n))) < NORMAL_TOL
-            n = nn
-            if same:
-                break
-        else:
-            Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
-            c = hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
+        c, n, converged = disc_fixed_point(self.terrain, hubs, axles, radii,
+                                           self.n_est[legs], self.contact_iter)
+        if not converged:  # the point of the last normal
+            c = _rim_point(hubs, axles, radii, n)
         h = np.asarray(self.terrain.height(c[:, 0], c[:, 1]), dtype=float)
         if np.isfinite(n).all():
             self.n_est[legs] = n
