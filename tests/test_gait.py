@@ -1,4 +1,5 @@
-"""Gait planning: swing semicircle, crawl order, footholds, CoM shift, mode switching."""
+"""Gait planning: crawl order, swings that end on contact, footholds on the tracks, CoM
+shift, mode switching (the swing curve itself: tests/test_swing.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import pytest
 from hybrid_qp.sim.gait import (
     CrawlGait,
     ModeSwitcher,
-    semicircle,
     smooth_step,
     support_plane_attitude,
 )
@@ -34,27 +34,6 @@ def test_smooth_step_end_conditions():
             (smooth_step(s + h)[0] - smooth_step(s - h)[0]) / (2 * h), rel=1e-6)
 
 
-def test_swing_curve_is_a_vertical_semicircle_on_the_chord():
-    p0, p1 = np.array([1.0, 2.0, 0.05]), np.array([1.12, 2.05, 0.11])
-    m, r = 0.5 * (p0 + p1), 0.5 * np.linalg.norm(p1 - p0)
-    e = (p1 - p0) / np.linalg.norm(p1 - p0)
-    np.testing.assert_allclose(semicircle(p0, p1, 0.0)[0], p0, atol=1e-15)
-    np.testing.assert_allclose(semicircle(p0, p1, 1.0)[0], p1, atol=1e-15)
-    for s in np.linspace(0.0, 1.0, 21):
-        p, dp = semicircle(p0, p1, s)
-        assert np.linalg.norm(p - m) == pytest.approx(r, abs=1e-12)  # on the circle
-        normal = np.cross(e, [0.0, 0.0, 1.0])
-        assert abs((p - m) @ normal) < 1e-12  # in the vertical plane of the chord
-        h = 1e-6
-        fd = (semicircle(p0, p1, s + h)[0] - semicircle(p0, p1, s - h)[0]) / (2 * h)
-        np.testing.assert_allclose(dp, fd, atol=1e-7)
-    up = np.array([0.0, 0.0, 1.0])
-    n = up - (up @ e) * e
-    top = semicircle(p0, p1, 0.5)[0]
-    np.testing.assert_allclose(top, m + r * n / np.linalg.norm(n), atol=1e-12)
-    assert top[2] > max(p0[2], p1[2])  # the apex clears both ends
-
-
 def _gait(terrain=None, **kw):
     return CrawlGait(CirclePath(), terrain or FlatTerrain(), NOMINAL, replace(DEFAULTS.gait, **kw))
 
@@ -63,47 +42,118 @@ def _feet(gait, t):
     return {leg: np.append(gait._path_frame_point(t, NOMINAL[leg]), 0.0) for leg in NOMINAL}
 
 
+def _walk(g, t0, t1, terrain, dt=0.01, feet_at=None):
+    """Drive the gait from t0 to t1 with feet that follow it exactly: a swing foot is where
+    the gait puts it and touches when it reaches the terrain; returns the phases."""
+    feet = feet_at if feet_at is not None else _feet(g, t0)
+    out = []
+    touching = frozenset(feet)
+    for k in range(int(round((t1 - t0) / dt))):
+        t = t0 + k * dt
+        ph = g.at(t, feet, touching=touching)
+        out.append((t, ph))
+        touching = frozenset(feet)
+        if ph.swing is not None:
+            feet = dict(feet)
+            feet[ph.swing] = ph.foot_p.copy()
+            if ph.foot_p[2] > terrain.height(ph.foot_p[0], ph.foot_p[1]) + 1e-9:
+                touching = touching - {ph.swing}
+    return out
+
+
 def test_crawl_order_cycle_and_phases():
     g = _gait()
     g.start(-0.875, _feet(g, 0.0))  # the settling slot lies before t = 0
-    dt = 0.01
+    phases = _walk(g, 0.0, 20.0, FlatTerrain())
     swings, ends = [], []
-    for k in range(int(2 * 3.5 / dt)):
-        t = k * dt
-        ph = g.at(t, _feet(g, t))
+    for t, ph in phases:
         if ph.swing and (not swings or swings[-1][1] != ph.swing):
             swings.append((t, ph.swing))
         if ph.cycle_end:
             ends.append(t)
             assert ph.phase == "none"  # a cycle ends with all feet down
-    assert [s for _, s in swings] == ["leg1", "leg4", "leg2", "leg3"] * 2
-    assert ends == pytest.approx([3.5])
+    order = [s for _, s in swings]
+    assert order[:8] == ["leg1", "leg4", "leg2", "leg3"] * 2
+    # every slot: a shift of shift_fraction * cycle / 4, then a swing that lasts as long as
+    # its foot needs at foot_speed (longer than the clock's slot), ending on contact
     starts = [t for t, _ in swings]
-    assert np.diff(starts) == pytest.approx([0.875] * 7, abs=dt)
+    td = [t for t, _, _ in g.touchdowns]
+    assert len(td) >= len(starts) - 1
+    for t_lift, t_down, t_next in zip(starts, td, starts[1:]):
+        assert t_down > t_lift + 0.5 * 0.875 - 0.011          # no shorter than the slot's swing
+        assert t_next == pytest.approx(t_down + 0.5 * 0.875, abs=0.011)  # then the next shift
+    assert len(ends) >= 1
 
 
-def test_swing_foot_follows_semicircle_to_foothold_on_the_map():
-    terrain = BumpTerrain([Bump(0.3, -2.05, 0.1, 0.4)])
-    g = _gait(terrain)
+def test_swing_lasts_what_the_foot_speed_needs_and_ends_on_contact():
+    terrain = FlatTerrain()
+    g = _gait(terrain, foot_speed=0.2)
+    g.start(-0.875, _feet(g, 0.0))
+    phases = _walk(g, 0.0, 6.0, terrain)
+    sw = [(t, ph) for t, ph in phases if ph.swing == "leg1"]
+    t_lift, t_end = sw[0][0], sw[-1][0]
+    speeds = [np.linalg.norm(ph.foot_v) for _, ph in sw]
+    assert max(speeds) <= 0.2 + 1e-9 and max(speeds) > 0.19
+    p0, p1 = g.liftoff["leg1"], g.targets["leg1"]
+    up = 0.04  # flat: the apex is the clearance above the map
+    length = 2 * up + np.linalg.norm((p1 - p0)[:2])
+    assert t_end - t_lift == pytest.approx(1.875 * length / 0.2, abs=0.011)
+    # the foot came down vertically onto its foothold and the swing ended there
+    last = sw[-8:]
+    for _, ph in last:
+        np.testing.assert_allclose(ph.foot_p[:2], p1[:2], atol=1e-12)
+    assert g.touchdowns[0][1] == "leg1" and abs(g.touchdowns[0][2]) < 0.011
+
+
+def test_a_foot_that_touches_early_lands_there_and_a_late_one_keeps_descending():
+    g = _gait()
     feet = _feet(g, 0.0)
     g.start(-0.875, feet)
-    T_slot, T_shift = 0.875, 0.5 * 0.875
-    ts = np.arange(T_shift + 1e-9, T_slot, 0.01)
-    pts = []
-    for t in ts:
-        ph = g.at(t, feet)
-        assert ph.swing == "leg1"
-        pts.append(ph.foot_p)
-    target = g.targets["leg1"]
-    assert target[2] == pytest.approx(terrain.height(target[0], target[1]))
-    # lands half a cycle ahead of where the nominal foot will be at touch-down
-    expect = g._path_frame_point(T_slot + 0.5 * 3.5, NOMINAL["leg1"])
-    np.testing.assert_allclose(target[:2], expect, atol=1e-9)
-    ph_end = g.at(T_slot - 1e-9, feet)
-    np.testing.assert_allclose(ph_end.foot_p, target, atol=1e-6)
-    m = 0.5 * (feet["leg1"] + target)
-    r = 0.5 * np.linalg.norm(target - feet["leg1"])
-    assert np.max(np.abs(np.linalg.norm(np.array(pts) - m, axis=1) - r)) < 1e-9
+    t = 0.5 * 0.875 + 0.01
+    ph = g.at(t, feet)
+    assert ph.swing == "leg1"
+    traj_T = g._swing.duration
+    # touching during the lift is leaving the ground, not a touch-down
+    ph = g.at(t + 0.02, feet, touching=frozenset(feet))
+    assert ph.swing == "leg1"
+    # early touch-down half way down: the swing ends, the foothold is where the foot is
+    t_touch = t + 0.9 * traj_T
+    early = dict(feet)
+    early["leg1"] = g.at(t_touch, feet).foot_p.copy()
+    ph = g.at(t_touch + 0.01, early, touching=frozenset(early))
+    assert ph.swing is None and ph.phase == "none" and ph.next_swing == "leg4"
+    np.testing.assert_allclose(g.targets["leg1"], early["leg1"])
+    # a foot that has not touched by the planned end keeps descending vertically
+    g2 = _gait()
+    g2.start(-0.875, feet)
+    g2.at(t, feet)
+    T = g2._swing.duration
+    a = g2.at(t + T + 0.2, feet, touching=frozenset(feet) - {"leg1"})
+    p1 = g2.targets["leg1"]
+    assert a.swing == "leg1"
+    assert a.foot_p[2] == pytest.approx(p1[2] - 0.2 * 0.05, abs=0.011 * 0.05)
+    assert a.foot_v[2] == pytest.approx(-0.05)
+
+
+def test_footholds_lie_on_the_leg_track_ahead_of_the_robot_at_most_max_step():
+    terrain = BumpTerrain([Bump(0.3, -2.05, 0.1, 0.4)])
+    path = CirclePath()
+    g = _gait(terrain)
+    for leg, off in NOMINAL.items():
+        p0 = np.append(path.offset_point(0.0, off[1], off[0]), 0.0)
+        fh = g.foothold(leg, 0.0, p0)
+        assert path.radial_error(fh[:2], off[1]) == pytest.approx(0.0, abs=1e-12)
+        assert fh[2] == pytest.approx(terrain.height(fh[0], fh[1]))
+        np.testing.assert_allclose(fh[:2], path.side_point(0.5 * 3.5, off[1], off[0]),
+                                   atol=1e-12)
+        far = np.append(path.offset_point(-10.0, off[1], off[0]), 0.0)  # 0.4 m behind
+        capped = g.foothold(leg, 0.0, far)
+        assert path.radial_error(capped[:2], off[1]) == pytest.approx(0.0, abs=1e-12)
+        assert np.linalg.norm(capped[:2] - far[:2]) <= 0.2 + 1e-3
+    # progress comes from the feet, not the clock: a robot behind the clock steps from
+    # where it is
+    feet = _feet(g, 1.0)
+    assert g.progress(feet, 30.0) == pytest.approx(1.0, abs=1e-9)
 
 
 def test_com_shift_moves_the_body_towards_the_support_triangle():

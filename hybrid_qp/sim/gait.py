@@ -9,15 +9,22 @@ parameters' defaults are the scenario file's (:mod:`hybrid_qp.sim.scenario`).
   **shift** phase with all feet down (phase ``none``), in which the body moves so that the
   CoM lies inside the support polygon of the feet that will stay down (a triangle for a
   quadruped), followed by the **swing** of that leg.
-* **Swing**: the foot follows a semicircle in the vertical plane through its liftoff point
-  p0 and its next foothold p1: ``p(s) = m - (d/2) cos(pi s) e + (d/2) sin(pi s) n``
-  with ``m = (p0 + p1)/2``, ``d = |p1 - p0|``, ``e = (p1 - p0)/d``, ``n`` the upward unit
-  normal to the chord in that vertical plane and ``s`` the smoothed swing progress
-  (``swing_height`` > 0 replaces the vertical semi-axis ``d/2``: a semi-ellipse, for terrain
-  with higher obstacles).
-* **Footholds**: the next foothold of leg i is its nominal offset (its leg-end in B at q0)
-  carried by the path frame at ``t_land + cycle / 2``, so a foot lands half a stride ahead;
-  its height comes from the terrain map the planner is given (possibly erroneous).
+* **Swing** (:mod:`hybrid_qp.sim.swing`): up, across at an apex that clears the planner's
+  terrain map under the step by ``clearance`` (and both ends by ``swing_height``), then
+  vertically down onto the foothold; the segments last as long as a peak foot speed of
+  ``foot_speed`` needs (at least the slot's swing time). A swing ends **on contact**: the
+  plant reports a swing foot that meets the ground (``touching``) and, once the foot has
+  left the ground (past the up segment), the swing ends there and then, with the foothold
+  updated to where the foot touched; a foot that has not touched by the planned end keeps
+  descending (``descent_speed``, by up to ``max_descent``). The next slot starts when the
+  swing ends, so a long swing postpones the schedule instead of being cut short.
+* **Footholds**: on the leg's own track (the side circle of its nominal lateral offset,
+  :meth:`CirclePath.side_point`), half a cycle of path time ahead of where the robot is
+  (the path progress of the centre of the feet, :meth:`CirclePath.progress_time`, not the
+  clock: a walk slower than the path does not stretch the steps), and at most ``max_step``
+  from the lift-off point (re-projected onto the track); the height comes from the terrain
+  map the planner is given (possibly erroneous). On the track, a walk -> roll transition
+  leaves each locked wheel on its circle.
 * **Body**: follows the feet ("the swing leg is the leader and the body the follower"):
   it moves only in the shift phases (a discontinuous crawl), from the centre of the feet
   towards the centroid of the next support polygon (``com_shift`` of the way), and
@@ -43,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_qp.sim.path import CirclePath
+from hybrid_qp.sim.swing import SwingTrajectory, plan_swing, smooth_step
 from hybrid_qp.sim.terrain import Terrain
 
 __all__ = [
@@ -51,44 +59,9 @@ __all__ = [
     "ModeSwitcher",
     "CrawlGait",
     "GaitPhase",
-    "semicircle",
     "smooth_step",
     "support_plane_attitude",
 ]
-
-
-def smooth_step(s: float) -> tuple[float, float]:
-    """Quintic smoothstep ``(S(s), dS/ds)`` on [0, 1]: zero velocity and acceleration at ends."""
-    s = min(max(s, 0.0), 1.0)
-    return s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2
-
-
-def semicircle(p0: np.ndarray, p1: np.ndarray, s: float, height: float | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Point and derivative ``d p / d s`` of the swing curve at progress ``s`` in [0, 1].
-
-    The curve is a semicircle of diameter ``|p1 - p0|`` standing vertically on the chord
-    (or a semi-ellipse of vertical semi-axis ``height``).
-    """
-    d_vec = p1 - p0
-    d = float(np.linalg.norm(d_vec))
-    up = np.array([0.0, 0.0, 1.0])
-    if d < 1e-12:
-        e = np.zeros(3)
-        half = 0.0
-        n = up
-    else:
-        e = d_vec / d
-        half = 0.5 * d
-        n = up - (up @ e) * e          # perpendicular to the chord, in its vertical plane
-        nn = float(np.linalg.norm(n))
-        n = n / nn if nn > 1e-9 else np.array([1.0, 0.0, 0.0])
-    hv = half if height is None else height
-    m = 0.5 * (p0 + p1)
-    c, sn = math.cos(math.pi * s), math.sin(math.pi * s)
-    p = m - half * c * e + hv * sn * n
-    dp = math.pi * (half * sn * e + hv * c * n)
-    return p, dp
 
 
 def support_plane_attitude(points_W: np.ndarray, yaw: float) -> tuple[float, float]:
@@ -119,20 +92,30 @@ class GaitConfig:
         shift_fraction: Fraction of each leg slot spent shifting the body (all feet down).
         com_shift: Fraction of the way from the body centre to the next support
             polygon's centroid the CoM is moved before a swing.
-        swing_height: Vertical semi-axis of the swing [m], None for a semicircle.
+        swing_height: Least height of the swing apex above each end of the step [m].
         lift_margin: Tip-over margin the next support must have before a foot lifts.
         max_wait: Longest postponement of one swing [s]; then the foot lifts anyway.
         wait_boost: While waiting the CoM shift grows by up to this fraction (over a slot).
+        clearance: Height of the swing apex above the highest map point under the step [m].
+        foot_speed: Peak swing-foot speed [m/s] (sets the swing's duration).
+        max_step: Longest horizontal step from lift-off to foothold [m].
+        descent_speed: Speed of the continued descent of a foot not yet down [m/s].
+        max_descent: Longest continued descent below the planned foothold [m].
     """
 
     order: tuple[str, ...]
     cycle: float
     shift_fraction: float
     com_shift: float
-    swing_height: float | None
+    swing_height: float
     lift_margin: float
     max_wait: float
     wait_boost: float
+    clearance: float
+    foot_speed: float
+    max_step: float
+    descent_speed: float
+    max_descent: float
 
 
 @dataclass(frozen=True)
@@ -200,6 +183,7 @@ class GaitPhase:
         cycle_end: True at the first instant of a new cycle (all feet down).
         slot: Index of the leg slot in the cycle; cycle: number of completed cycles.
         target: The swing foot's foothold (3,) in W.
+        touched: Set on the first call after a swing ended on contact: that leg.
         next_swing: In a shift phase, the leg that lifts next (its support polygon is the
             one the CoM must enter).
     """
@@ -215,6 +199,7 @@ class GaitPhase:
     cycle: int
     target: np.ndarray | None = None
     next_swing: str | None = None
+    touched: str | None = None
 
 
 @dataclass
@@ -226,12 +211,15 @@ class CrawlGait:
         terrain_map: The terrain the planner believes (heights of footholds).
         nominal_B: {leg: (3,) leg-end position in B at the nominal pose}.
         cfg: Gait parameters.
+        foot_extent: Half-size of a foot along the step [m] (a wheel's radius): the terrain
+            under the swing is sampled that far beyond both ends.
     """
 
     path: CirclePath
     terrain_map: Terrain
     nominal_B: dict[str, np.ndarray]
     cfg: GaitConfig
+    foot_extent: float = 0.0
 
     def __post_init__(self) -> None:
         self.t0 = 0.0
@@ -248,6 +236,11 @@ class CrawlGait:
         self._body_from: np.ndarray | None = None
         self._body_to: np.ndarray | None = None
         self._settle_target: np.ndarray | None = None
+        self._swing: SwingTrajectory | None = None
+        self._swing_leg = ""
+        self._swing_t0 = 0.0
+        self._swing_cycle = (0, 0)
+        self.touchdowns: list[tuple[float, str, float]] = []  # (t, leg, s past the plan)
 
     # ----------------------------------------------------------------- geometry
     def _path_frame_point(self, t: float, off: np.ndarray) -> np.ndarray:
@@ -255,10 +248,25 @@ class CrawlGait:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.array([x + c * off[0] - s * off[1], y + s * off[0] + c * off[1]])
 
-    def foothold(self, leg: str, t_land: float) -> np.ndarray:
-        """Next foothold of ``leg`` (3,) in W for a landing at ``t_land``."""
-        xy = self._path_frame_point(t_land + 0.5 * self.cfg.cycle, self.nominal_B[leg])
+    def foothold(self, leg: str, t_ref: float, p0: np.ndarray | None = None) -> np.ndarray:
+        """Next foothold of ``leg`` (3,) in W: on its track at path time ``t_ref`` + half a
+        cycle, at most ``max_step`` from the lift-off point ``p0`` (module docstring)."""
+        off = self.nominal_B[leg]
+        lat = float(off[1])
+        xy = np.asarray(self.path.side_point(t_ref + 0.5 * self.cfg.cycle, lat, float(off[0])),
+                        dtype=float)
+        if p0 is not None:
+            d = xy - np.asarray(p0, dtype=float)[:2]
+            n = float(np.linalg.norm(d))
+            if n > self.cfg.max_step:
+                xy = np.asarray(self.path.closest_point(
+                    np.asarray(p0, dtype=float)[:2] + d * (self.cfg.max_step / n), lat))
         return np.array([xy[0], xy[1], float(self.terrain_map.height(xy[0], xy[1]))])
+
+    def progress(self, feet_W: dict[str, np.ndarray], t_near: float) -> float:
+        """Path time [s] of the robot's position: of the centre of the feet (near ``t_near``)."""
+        c = np.mean([np.asarray(v, dtype=float)[:2] for v in feet_W.values()], axis=0)
+        return self.path.progress_time(c, t_near)
 
     # ----------------------------------------------------------------- timing
     def start(self, t: float, feet_W: dict[str, np.ndarray]) -> None:
@@ -278,6 +286,7 @@ class CrawlGait:
         self._body_from = None
         self._body_to = None
         self._settle_target = None
+        self._swing = None
 
     def next_swing(self) -> str | None:
         """The leg whose swing comes next (or is under way), from the last :meth:`at` call."""
@@ -295,8 +304,14 @@ class CrawlGait:
         return c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
 
     def at(self, t: float, feet_W: dict[str, np.ndarray],
-           margin_next: float | None = None, base_xy: np.ndarray | None = None) -> GaitPhase:
+           margin_next: float | None = None, base_xy: np.ndarray | None = None,
+           touching: frozenset[str] | set[str] = frozenset(),
+           t_path: float | None = None) -> GaitPhase:
         """Gait output at ``t`` given the current (measured) leg-end positions in W.
+
+        ``touching``: the legs the plant has in contact now (a swing foot in it has touched
+        down); ``t_path``: the robot's path progress as a time (default ``t``), near which the
+        footholds' :meth:`progress` is sought.
 
         The body follows the feet (the paper's "the swing leg is the leader and the body the
         follower"): in each shift phase it moves, with all feet down, from where the last one
@@ -310,6 +325,12 @@ class CrawlGait:
         stable crawl checks stability before lift-off).
         """
         T_slot = self.slot_time()
+        touched: str | None = None
+        if self._swing is not None:  # a swing under way ends on contact, not on the clock
+            out = self._swing_phase(t, feet_W, touching)
+            if out is not None:
+                return out
+            touched = self._swing_leg
         if t < self.t0:  # the settling slot before the first swing
             self._next = leg0 = self.cfg.order[0]
             if self._body_from is None:
@@ -351,26 +372,54 @@ class CrawlGait:
         S, dS = smooth_step(u / T_shift) if T_shift > 0 else (1.0, 0.0)
         body_p = b_from + S * (b_to - b_from)
         body_v = (b_to - b_from) * dS / T_shift if T_shift > 0 else np.zeros(2)
-        if u < T_shift:
+        if u < T_shift or self._swing_slot == k_total:
             return GaitPhase("none", None, None, None, body_p, body_v, cycle_end, slot, cycle,
-                             next_swing=leg)
-        if (self._swing_slot != k_total and margin_next is not None
-                and margin_next < self.cfg.lift_margin and self._waited < self.cfg.max_wait):
+                             next_swing=leg, touched=touched)
+        if (margin_next is not None and margin_next < self.cfg.lift_margin
+                and self._waited < self.cfg.max_wait):
             delay = (u - T_shift) + 1e-6  # not stable enough to lift: postpone the swing
             self.t0 += delay
             self._waited += delay
             self._boost = 1.0 + min(self._waited / T_slot, 1.0) * self.cfg.wait_boost
-            return self.at(t, feet_W, margin_next, base_xy)
-        # swing of `leg`
-        if self._swing_slot != k_total:  # first instant of this swing: lift off
-            self.waits.append(self._waited)
-            self._waited, self._boost = 0.0, 1.0
-            self.liftoff[leg] = np.asarray(feet_W[leg], dtype=float).copy()
-            self.targets[leg] = self.foothold(leg, t + T_swing - (u - T_shift))
-            self._swing_slot = k_total
-        s_raw = (u - T_shift) / T_swing
-        S, dS = smooth_step(s_raw)
-        p, dp = semicircle(self.liftoff[leg], self.targets[leg], S, self.cfg.swing_height)
-        v = dp * dS / T_swing
-        return GaitPhase(leg, leg, p, v, b_to.copy(), np.zeros(2), cycle_end, slot,
-                         cycle, target=self.targets[leg])
+            return self.at(t, feet_W, margin_next, base_xy, touching, t_path)
+        # lift off: plan the swing of `leg`
+        self.waits.append(self._waited)
+        self._waited, self._boost = 0.0, 1.0
+        p0 = np.asarray(feet_W[leg], dtype=float).copy()
+        self.liftoff[leg] = p0
+        t_ref = self.progress(feet_W, t if t_path is None else t_path)
+        self.targets[leg] = self.foothold(leg, t_ref, p0)
+        c = self.cfg
+        self._swing = plan_swing(p0, self.targets[leg], self.terrain_map,
+                                 clearance=c.clearance, lift=c.swing_height,
+                                 extent=self.foot_extent, peak_speed=c.foot_speed,
+                                 min_duration=T_swing - (u - T_shift),
+                                 descent_speed=c.descent_speed, max_descent=c.max_descent)
+        self._swing_leg, self._swing_t0 = leg, t
+        self._swing_slot = k_total
+        self._swing_cycle = (slot, cycle)
+        out = self._swing_phase(t, feet_W, frozenset())
+        if out is None:  # unreachable: a swing does not end at its first instant
+            raise RuntimeError("swing ended at lift-off")
+        return out
+
+    def _swing_phase(self, t: float, feet_W: dict[str, np.ndarray],
+                     touching: frozenset[str] | set[str]) -> GaitPhase | None:
+        """The swing under way at ``t``, or None when it ends now (then the next slot starts
+        at ``t``: the schedule is moved so that it does)."""
+        traj, leg = self._swing, self._swing_leg
+        if traj is None:
+            return None
+        tau = t - self._swing_t0
+        landed = leg in touching and tau >= traj.lift_time
+        if landed or tau >= traj.descent_exhausted_at:
+            self._swing = None
+            self.targets[leg] = np.asarray(feet_W[leg], dtype=float).copy()
+            self.touchdowns.append((t, leg, tau - traj.duration if landed else math.inf))
+            self.t0 = t - (self._swing_slot + 1) * self.slot_time()
+            return None
+        p, v = traj.at(tau)
+        b_to = self._body_to if self._body_to is not None else np.zeros(2)
+        slot, cycle = self._swing_cycle
+        return GaitPhase(leg, leg, p, v, b_to.copy(), np.zeros(2), False, slot, cycle,
+                         target=traj.p1)

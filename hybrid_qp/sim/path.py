@@ -178,6 +178,21 @@ class CirclePath:
         yaw = np.asarray(self.heading(t))
         return np.concatenate([p, yaw[..., None]], axis=-1)
 
+    def progress_time(self, point: ArrayLike, t_near: float) -> float:
+        """The path time [s] whose path point lies on the radial line through ``point``.
+
+        Of the candidates one period apart, the one nearest ``t_near`` [s] (the progress of
+        a robot that lags or leads the clock: its position along the path, as a time).
+
+        Args:
+            point: (2,) horizontal position [m].
+            t_near: A time near the answer [s] (e.g. the previous progress).
+        """
+        p = _points(np.asarray(point, dtype=float)[:2], "progress_time") - np.asarray(self.center)
+        a = math.atan2(float(p[1]), float(p[0]))
+        d = float(wrap_angle(a - float(self.angle(t_near))))
+        return float(t_near) + d / self.angular_rate
+
     def arc_length(self, t: ArrayLike, lateral_offset: float = 0.0) -> FloatOrArray:
         """Distance [m] travelled by time ``t`` [s] along the circle of ``lateral_offset``
         (default: the path itself, ``speed * t``)."""

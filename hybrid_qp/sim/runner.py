@@ -12,7 +12,21 @@ thresholds (``[validity]``, :class:`hybrid_qp.validity.ValidityThresholds`) ends
 ``failed:discontinuity`` after its row is written; ``run.json["discontinuity"]`` names the
 step (``row``: its index in the time series, ``t``, ``jump_m``, ``jump_rad``). Each row
 also logs every leg end's clearance above the true terrain
-(:mod:`hybrid_qp.sim.plant.clearance`).
+(:mod:`hybrid_qp.sim.plant.clearance`). A step's ``plant_converged`` means a small residual
+(the contact solve converged) **and** a continuous step (its jump within the ``jump_m`` /
+``jump_rad`` thresholds).
+
+Contacts. The logged ``contact`` flags, the support polygon, the tip-over margin and the
+path error use the legs the plant's own contact solve has **carrying** the robot
+(``PlantState.support``: on their surface within ``PlantOptions.carry_tol``), not the gait's
+stance: a stance foot the rigid robot has lifted does not count. A swing foot the plant
+blocked at the terrain (``PlantStep.touched_down``) is in the next state's stance; the gait
+is told (``touching``) and ends the swing there.
+
+Path time. In rolling the reference runs along the path at its own speed (``t_path``
+advances with the clock); in walking the robot sets its own pace, so ``t_path`` is its
+progress (:meth:`CirclePath.progress_time` of the body), and the rolling that follows
+resumes from where the robot is, not from where the clock is.
 """
 
 from __future__ import annotations
@@ -138,7 +152,9 @@ class Simulation:
             body_height=scenario.body_height or -float(np.mean(
                 [v[2] for v in self.nominal_B.values()])))
         self.gait = CrawlGait(scenario.path, scenario.terrain.planned, self.nominal_B,
-                              scenario.gait)
+                              scenario.gait, foot_extent=float(max(
+                                  [li.limb.end.radius for li in m.legs
+                                   if li.wheel is not None] or [0.0])))
         self.switcher = ModeSwitcher(scenario.switching)
         self.track_width = float(np.mean([abs(v) for v in lateral.values()]) * 2.0)
 
@@ -168,7 +184,8 @@ class Simulation:
     # ------------------------------------------------------------------ one step
     def control_step(self, state: PlantState, t: float, mode: str, gphase: GaitPhase | None,
                      stance: tuple[bool, ...]) -> tuple[StepResult, dict[str, np.ndarray], float]:
-        """Measure, build (10) and the reference, call the controller. Returns timing too."""
+        """Measure, build (10) and the reference at path time ``t``, call the controller.
+        Returns timing too."""
         t0 = time.perf_counter()
         m = self.model
         meas = self.plant.measure(state)
@@ -217,13 +234,18 @@ class Simulation:
             with writer:
                 state = self.initial_state()
                 mode = state.mode
+                t_path = 0.0  # the robot's progress along the path, as a path time
                 for k in range(n_steps):
                     t = k * sc.dt
                     poses = leg_end_poses(m, state.qj, state.T_world_B)
                     feet_W = {li.limb.name: p.translation for li, p in zip(legs, poses)}
                     roll, pitch, yaw = pin.rpy.matrixToRpy(state.T_world_B.rotation)
                     base_xy = state.T_world_B.translation[:2]
-                    gphase = (self.gait.at(t, feet_W, self._margin_next(state), base_xy)
+                    if mode == "walking":  # the walk sets its own pace: progress, not clock
+                        t_path = sc.path.progress_time(base_xy, t_path)
+                    touching = frozenset(lg for lg, s in zip(self.legs, state.stance) if s)
+                    gphase = (self.gait.at(t, feet_W, self._margin_next(state), base_xy,
+                                           touching, t_path)
                               if mode == "walking" else None)
                     if sc.switching.criterion == "body":
                         meas = self.plant.measure(state)
@@ -233,19 +255,20 @@ class Simulation:
                             np.array(list(feet_W.values())), float(yaw))
                     rough = None
                     if sc.switching.criterion == "lookahead":
-                        rough = self._rough_ahead(t)
+                        rough = self._rough_ahead(t_path)
                     cycle_end = gphase is not None and gphase.cycle_end
                     new_mode = self.switcher.update(t, c_r, c_p, cycle_end, rough)
                     if new_mode != mode:
                         mode = new_mode
                         if mode == "walking":
+                            t_path = sc.path.progress_time(base_xy, t_path)
                             self.gait.start(t, feet_W)
-                            gphase = self.gait.at(t, feet_W, None,
-                                                  state.T_world_B.translation[:2])
+                            gphase = self.gait.at(t, feet_W, None, base_xy, touching, t_path)
                         else:
                             gphase = None
                     stance = tuple(gphase is None or gphase.swing != lg for lg in self.legs)
-                    result, des, t_ctrl = self.control_step(state, t, mode, gphase, stance)
+                    result, des, t_ctrl = self.control_step(state, t_path, mode, gphase,
+                                                            stance)
                     if not np.all(np.isfinite(result.qj_dot)):
                         status = "stopped:nan_command"
                         break
@@ -253,9 +276,13 @@ class Simulation:
                     jump_m, jump_rad = body_jump(state.T_world_B, ps.state.T_world_B,
                                                  result.body_twist, sc.dt)
                     state = ps.state
+                    if mode == "rolling":
+                        t_path += sc.dt
                     clear = leg_clearance(m, self.plant.terrain, state.qj, state.T_world_B)
-                    # true stability of the new state (the plant's, not the controller's view)
-                    contact = [i for i, s in enumerate(stance) if s]
+                    # true stability of the new state (the plant's, not the controller's
+                    # view), on the contacts that carry it in the plant's own contact solve
+                    carrying = tuple(bool(s) for s in state.support)
+                    contact = [i for i, s in enumerate(carrying) if s]
                     P, c = support_points(m, state.qj, contact)
                     up = up_in_body(state.T_world_B.rotation)
                     tip = tip_over(P, c, up)
@@ -268,14 +295,16 @@ class Simulation:
                         t=t + sc.dt, mode=mode, phase=phase,
                         base=state.T_world_B.translation,
                         rpy=pin.rpy.matrixToRpy(state.T_world_B.rotation), q=state.qj,
-                        contact=stance, end=[pz.translation for pz in new_poses],
+                        contact=carrying, end=[pz.translation for pz in new_poses],
                         des=[des[lg] for lg in self.legs], margin=tip.margin,
                         Lambda_to=tip.Lambda_to, force_angle=fa.margin, status=result.status,
                         solver=result.solver, fallback=result.fallback or "",
                         step_time=t_ctrl, solve_time=result.solve_time,
                         eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
                         height_error=ps.height_error, max_gap=ps.max_gap,
-                        plant_converged=ps.converged, limit_violations=ps.limit_violations,
+                        plant_converged=(ps.converged and jump_m <= thr.jump_m
+                                         and jump_rad <= thr.jump_rad),
+                        limit_violations=ps.limit_violations,
                         limit_worst=ps.limit_worst, rate_violations=ps.rate_violations,
                         rate_worst=ps.rate_worst, rate_saturated=" ".join(ps.rate_saturated),
                         jump_m=jump_m, jump_rad=jump_rad,

@@ -16,8 +16,12 @@ value and the range)::
     [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid" (registered kinds:
                  sim/terrain/config.py, whose modules give their ranges), map_error
     [gait]       cycle (0, 600] s, shift_fraction [0, 0.9], com_shift [0, 1],
-                 swing_height [0, 1] m (0: a semicircle), order (legs of the robot),
-                 lift_margin [-1, 1], max_wait [0, 600] s, wait_boost [0, 2]
+                 swing_height [0, 1] m (least apex height above each end, 0.03),
+                 order (legs of the robot), lift_margin [-1, 1], max_wait [0, 600] s,
+                 wait_boost [0, 2], clearance [0, 1] m (apex above the map under the
+                 step, 0.04), foot_speed (0, 10] m/s (peak, 0.3), max_step (0, 5] m
+                 (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08):
+                 see hybrid_qp/sim/gait.py and hybrid_qp/sim/swing.py
                  (stability-gated lift-off); order defaults to the robot file's
                  gait_order (robot/description.py)
     [switching]  criterion = "support_plane" | "body" | "lookahead", a [0, (pi/2)^2]
@@ -189,18 +193,26 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     g = f.table("gait", {})
     legs = [lb.name for lb in desc.legs]
     order = read_gait_order(g, "order", desc.gait_order, legs)
-    swing_h = g.float("swing_height", 0.0, min=0.0, max=1.0, unit="m")
     gait = GaitConfig(order=order,
                       cycle=g.float("cycle", 3.5, min=0.0, strict_min=True, max=MAX_CYCLE,
                                     unit="s"),
                       shift_fraction=g.float("shift_fraction", 0.5, min=0.0, max=0.9),
                       com_shift=g.float("com_shift", 0.3, min=0.0, max=1.0),
-                      swing_height=swing_h if swing_h > 0 else None,
+                      swing_height=g.float("swing_height", 0.03, min=0.0, max=1.0, unit="m"),
                       lift_margin=g.float("lift_margin", 0.05, min=-1.0, max=1.0),
                       max_wait=g.float("max_wait", 1.75, min=0.0, max=MAX_CYCLE, unit="s"),
-                      wait_boost=g.float("wait_boost", 0.8, min=0.0, max=2.0))
+                      wait_boost=g.float("wait_boost", 0.8, min=0.0, max=2.0),
+                      clearance=g.float("clearance", 0.04, min=0.0, max=1.0, unit="m"),
+                      foot_speed=g.float("foot_speed", 0.3, min=0.0, strict_min=True,
+                                         max=10.0, unit="m/s"),
+                      max_step=g.float("max_step", 0.2, min=0.0, strict_min=True, max=5.0,
+                                       unit="m"),
+                      descent_speed=g.float("descent_speed", 0.05, min=0.0, strict_min=True,
+                                            max=10.0, unit="m/s"),
+                      max_descent=g.float("max_descent", 0.08, min=0.0, max=1.0, unit="m"))
     g.check_unknown(["order", "cycle", "shift_fraction", "com_shift", "swing_height",
-                     "lift_margin", "max_wait", "wait_boost"])
+                     "lift_margin", "max_wait", "wait_boost", "clearance", "foot_speed",
+                     "max_step", "descent_speed", "max_descent"])
     s = f.table("switching", {})
     max_a = math.radians(MAX_SWITCH_ANGLE_DEG) ** 2
     if s.has("a_deg"):

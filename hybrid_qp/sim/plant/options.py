@@ -34,6 +34,10 @@ class PlantOptions:
         step_tol: Gauss-Newton stops when the step norm falls below this [m or rad].
         touch_tol: A non-hard stance contact with ``|gap| <= touch_tol`` touches [m]; a gap
             below ``-touch_tol`` is a penetration.
+        carry_tol: A stance contact outside the hard set carries the robot when
+            ``|gap| <= carry_tol`` [m] (a rigid robot on four feet rests on three, the
+            fourth within a fraction of a millimetre: it carries too, as on a real robot
+            whose structure gives that much); beyond it the contact is lifted.
         com_tol: Tolerated CoM margin deficit when choosing the support triple [m].
         max_iter: Gauss-Newton iterations per solve.
         contact_iter: Fixed-point passes for a wheel contact point per iteration.
@@ -63,6 +67,7 @@ class PlantOptions:
     hard_tol: float = 1e-9
     step_tol: float = 1e-9
     touch_tol: float = 1e-6
+    carry_tol: float = 1e-3
     com_tol: float = 1e-6
     max_iter: int = 30
     contact_iter: int = 4
@@ -83,7 +88,7 @@ class PlantOptions:
     def __post_init__(self) -> None:
         fl = Fields({f.name: _plain(getattr(self, f.name)) for f in fields(self)},
                     source="PlantOptions")
-        for name in ("hard_tol", "step_tol", "touch_tol", "max_step", "w_rot"):
+        for name in ("hard_tol", "step_tol", "touch_tol", "carry_tol", "max_step", "w_rot"):
             fl.float(name, min=0.0, strict_min=True)
         for name in ("com_tol", "damping", "wheel_slip_noise", "imu_noise", "passive_relax"):
             fl.float(name, min=0.0)

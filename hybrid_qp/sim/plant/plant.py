@@ -210,9 +210,6 @@ class Plant:
             else check_stance(stance, self.leg_names, src)
         o = self.options
         n = self.n_legs
-        legs = [i for i in range(n) if new_stance[i]]
-        st = self.contacts.stance(legs, new_mode, src)
-        ref = self.contacts.targets(state, st, new_mode) if legs else np.zeros((0, 3))
         rate, saturated, rate_worst = self._saturate(qd, new_mode)
         q_new, nviol, worst = self._integrate(state, rate, dt)
         if new_mode == "walking" and o.passive_relax > 0.0:
@@ -224,24 +221,20 @@ class Plant:
                 if not new_stance[i]:
                     idx = self.contacts.leg_passive[i]
                     q_new[idx] += a * (self.model.q0[idx] - q_new[idx])
-        if new_mode == "rolling" and legs:
-            dtheta = (q_new - state.qj)[self.contacts.wheel_idx[st.legs]]
-            st.adv = np.zeros((st.k, 2))
-            st.adv[:, 0] = st.radii * dtheta * (1.0 - self._slip(st.k))
-        if state.mode == new_mode:
-            prev_support = {i for i in range(n) if state.support[i]}
-        else:
-            prev_support = set(legs)
-        T_guess = state.T_world_B
-        if state.mode == new_mode:  # warm start: constant velocities
-            if np.any(state.v_B):
-                T_guess = T_guess * pin.exp6(state.v_B * dt)
-            if state.qj_dot is not None:
-                st.dq_guess = state.qj_dot * dt
-        sol, iters = select_support(self.closure, T_guess, q_new, st, prev_support, ref) \
-            if legs else (None, 0)
+        st, sol, iters = self._solve(state, q_new, dt, new_mode, new_stance, src)
         accepted = sol is not None and sol.finite and (sol.converged
                                                        or sol.hard_max <= o.touch_tol)
+        touched: list[int] = []
+        if new_mode == "walking" and accepted and sol is not None:
+            # a foot the step would push into the ground touches down: it is blocked at the
+            # terrain (a contact of the re-solved step, landing where it lands), never inside
+            touched = self._penetrating(sol, new_stance, src)
+            if touched:
+                new_stance = tuple(new_stance[i] or i in touched for i in range(n))
+                st, sol, more = self._solve(state, q_new, dt, new_mode, new_stance, src)
+                iters += more
+                accepted = sol is not None and sol.finite and (sol.converged
+                                                               or sol.hard_max <= o.touch_tol)
         residual, height_err, max_gap = 0.0, 0.0, 0.0
         lifted: list[str] = []
         if sol is None:
@@ -280,7 +273,45 @@ class Plant:
                          rate_violations=len(saturated), rate_worst=rate_worst,
                          rate_saturated=saturated, iterations=iters,
                          converged=sol is None or sol.converged, lifted=tuple(lifted),
-                         max_gap=max_gap)
+                         max_gap=max_gap,
+                         touched_down=tuple(self.leg_names[i] for i in touched))
+
+    def _solve(self, state: PlantState, q_new: np.ndarray, dt: float, mode: str,
+               stance: tuple[bool, ...], src: str
+               ) -> tuple[Stance, ClosureSolution | None, int]:
+        """The contact solve of one step on ``stance`` (joints already integrated)."""
+        n = self.n_legs
+        legs = [i for i in range(n) if stance[i]]
+        st = self.contacts.stance(legs, mode, src)
+        ref = self.contacts.targets(state, st, mode) if legs else np.zeros((0, 3))
+        if mode == "rolling" and legs:
+            dtheta = (q_new - state.qj)[self.contacts.wheel_idx[st.legs]]
+            st.adv = np.zeros((st.k, 2))
+            st.adv[:, 0] = st.radii * dtheta * (1.0 - self._slip(st.k))
+        if state.mode == mode:
+            prev_support = {i for i in range(n) if state.support[i]}
+        else:
+            prev_support = set(legs)
+        T_guess = state.T_world_B
+        if state.mode == mode:  # warm start: constant velocities
+            if np.any(state.v_B):
+                T_guess = T_guess * pin.exp6(state.v_B * dt)
+            if state.qj_dot is not None:
+                st.dq_guess = state.qj_dot * dt
+        if not legs:
+            return st, None, 0
+        sol, iters = select_support(self.closure, T_guess, q_new, st, prev_support, ref)
+        return st, sol, iters
+
+    def _penetrating(self, sol: ClosureSolution, stance: tuple[bool, ...], src: str
+                     ) -> list[int]:
+        """Legs outside ``stance`` whose contact lies below the terrain (by more than
+        ``touch_tol``) at the solution."""
+        free = [i for i in range(self.n_legs) if not stance[i]]
+        if not free:
+            return []
+        ev = self.closure.geometry(sol.T, sol.qj, self.contacts.stance(free, "walking", src))
+        return [i for j, i in enumerate(free) if float(ev.gap[j]) < -self.options.touch_tol]
 
     def measure(self, state: PlantState) -> Measurement:
         """The controller's view of ``state``: roll and pitch with IMU noise (if enabled).
@@ -323,7 +354,7 @@ class Plant:
             if sol is None:
                 ev = self.closure.geometry(T, qj, st)
                 carrying = [j for j in range(st.k)
-                            if abs(float(ev.gap[j])) <= self.options.touch_tol]
+                            if abs(float(ev.gap[j])) <= self.options.carry_tol]
             else:
                 ev, carrying = sol.ev, list(sol.carrying)
             sup = {int(st.legs[j]) for j in carrying}

@@ -119,8 +119,11 @@ class PlantStep:
         rate_saturated: Names of those joints (``model.joint_names`` order).
         iterations: Gauss-Newton iterations spent (all candidate solves).
         converged: The closure converged.
-        lifted: Names of the stance legs whose contact is open (gap > ``touch_tol``).
+        lifted: Names of the stance legs whose contact is open (gap > ``carry_tol``).
         max_gap: Largest gap of a lifted stance leg [m] (0 if none).
+        touched_down: Names of the legs not in the commanded stance that the step would
+            have pushed into the terrain (walking): they touched down and are in the new
+            state's stance (:meth:`Plant.step`).
     """
 
     state: PlantState
@@ -135,6 +138,7 @@ class PlantStep:
     converged: bool
     lifted: tuple[str, ...]
     max_gap: float
+    touched_down: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

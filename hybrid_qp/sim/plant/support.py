@@ -2,8 +2,8 @@
 
 A rigid robot with locked legs cannot in general touch with four or more contacts on uneven
 ground (or with unequal legs), so the closure makes three of them hard (a *support
-triple*); every other stance contact either touches within ``touch_tol`` (it then carries
-too) or is **lifted** (gap > ``touch_tol``).
+triple*); every other stance contact either touches within ``carry_tol`` (it then carries
+too) or is **lifted** (gap > ``carry_tol``); none may penetrate by more than ``touch_tol``.
 
 With three or fewer stance legs all of them are hard. With more, triples are tried: first
 those made of legs that carried the robot at the previous step, largest triangle first,
@@ -124,11 +124,11 @@ def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
             if not sol.finite:
                 break
             gone = {j for j in keep if j not in tri
-                    and abs(float(sol.ev.gap[j])) > o.touch_tol}
+                    and abs(float(sol.ev.gap[j])) > o.carry_tol}
             if not gone or attempt == 2:
                 break
             keep -= gone
-        touching = {j for j in others if abs(float(sol.ev.gap[j])) <= o.touch_tol} \
+        touching = {j for j in others if abs(float(sol.ev.gap[j])) <= o.carry_tol} \
             if sol.finite else set()
         sol.carrying = tuple(sorted(set(tri) | touching))
         if not sol.finite:

@@ -49,6 +49,11 @@ from hybrid_qp.sim.terrain.base import (
 )
 from hybrid_qp.sim.terrain.registry import TerrainTable
 
+# What reading a corrupt .npy/.npz can raise (zipfile raises NotImplementedError for an
+# archive that names an unknown zip version or compression method)
+_UNREADABLE = (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError,
+               tokenize.TokenError, SyntaxError, MemoryError)
+
 __all__ = ["GRID_FORMATS", "MIN_GRID_POINTS", "GridTerrain", "grid_from_table", "load_grid",
            "read_grid", "save_grid", "validate_grid"]
 
@@ -270,8 +275,7 @@ def read_grid(path: str | Path
                            f"({magic[suffix][1]})", p)
     try:
         loaded = np.load(p, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, tokenize.TokenError,
-            SyntaxError, MemoryError) as exc:  # numpy's header parser tokenizes the dict
+    except _UNREADABLE as exc:  # numpy's header parser tokenizes the dict
         raise TerrainError(f"cannot read file: not a valid {suffix} file ({exc})", p) from None
     if suffix == ".npy":
         if not (np.issubdtype(loaded.dtype, np.integer)
@@ -291,8 +295,7 @@ def read_grid(path: str | Path
                                "xs, ys, Z", p)
         try:
             xs, ys, Z = (loaded[n] for n in _NPZ_NAMES)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, tokenize.TokenError,
-                SyntaxError, MemoryError) as exc:
+        except _UNREADABLE as exc:
             raise TerrainError(f"cannot read file: corrupt .npz archive ({exc})", p) from None
     return validate_grid(xs, ys, Z, p, _NPZ_NAMES)
 
