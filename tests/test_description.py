@@ -28,6 +28,9 @@ BAD = Path(__file__).parent / "bad_inputs" / "robots"
 # file stem -> (field named in the error, words of the message, (defect, repair))
 CASES: dict[str, tuple[str | None, str, tuple[str, str]]] = {
     "syntax_error": (None, "TOML syntax error", ("[0.4, 0.2, 0.1\n", "[0.4, 0.2, 0.1]\n")),
+    "compliant_unknown_mode": ("limbs[0].joints[1].compliant[1]",
+                               "unknown mode 'crawling'; modes: rolling, walking",
+                               ('"crawling"', '"walking"')),
     "unknown_role": ("limbs[0].joints[1].role", "unknown value 'motorised'",
                      ('"motorised"', '"passive"')),
     "missing_limit": ("limbs[1].joints[0].lower", "missing required field",

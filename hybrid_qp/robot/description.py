@@ -12,10 +12,17 @@ Conventions (owned here, used everywhere):
 * Units: SI (m, kg, s), angles in radians inside the package. A file may declare
   ``angle_unit = "deg"`` once at the top; its angles (``dh`` theta/alpha, revolute
   limits and velocities, ``rpy``, ``q0``) are converted on load.
-* Joint roles: ``active`` (actuated, commanded by a controller), ``passive`` (compliant:
-  free to conform to the terrain in walking, lockable in rolling), ``wheel`` (the spin of a
+* Joint roles: ``active`` (actuated, commanded by a controller), ``passive`` (never
+  commanded; compliant or held, per mode, see ``compliant`` below), ``wheel`` (the spin of a
   leg-end wheel; it does not move the leg-end frame, whose origin is the contact point on the
   wheel's carrier), ``locked`` (held at ``q0``).
+* ``compliant`` (passive joints only): the locomotion modes (:data:`LOCOMOTION_MODES`,
+  ``"rolling"``, ``"walking"``) in which the joint is free to conform to the terrain; in the
+  other modes it is held where it is. Default :data:`DEFAULT_COMPLIANT` = ``["walking"]``
+  (SILO4's wrists: compliant while walking, locked while rolling). A rover's suspension
+  joints declare ``compliant = ["rolling", "walking"]``. A mode that is not a locomotion
+  mode, a mode given twice, or ``compliant`` on a joint of another role is rejected naming
+  the field. The plant (:mod:`hybrid_qp.sim.plant`) is what reads it.
 * Leg-end frame **E_i**: placed by ``end.xyz``/``end.rpy`` relative to the frame of the last
   non-wheel row (the wheel's carrier). For wheels it sits at the nominal contact point with
   x along the rolling direction, y along the axle, z along the contact normal.
@@ -71,8 +78,10 @@ __all__ = [
     "read_gait_order",
     "robot_path",
     "shipped_robots",
+    "DEFAULT_COMPLIANT",
     "JOINT_ROLES",
     "JOINT_TYPES",
+    "LOCOMOTION_MODES",
     "END_KINDS",
 ]
 
@@ -82,6 +91,10 @@ EndKind = Literal["wheel", "foot", "lockable_wheel", "hand"]
 JOINT_TYPES: tuple[str, ...] = ("revolute", "prismatic")
 JOINT_ROLES: tuple[str, ...] = ("active", "passive", "wheel", "locked")
 END_KINDS: tuple[str, ...] = ("wheel", "foot", "lockable_wheel", "hand")
+LOCOMOTION_MODES: tuple[str, ...] = ("rolling", "walking")
+"""The modes a passive joint may be ``compliant`` in (the plant's modes)."""
+DEFAULT_COMPLIANT: tuple[str, ...] = ("walking",)
+"""The modes a passive joint is compliant in when its ``compliant`` field is absent."""
 
 MAX_LENGTH = 10.0
 """Largest length or offset in a description [m]."""
@@ -119,6 +132,9 @@ class Joint:
         q0: Nominal value [rad or m] (standing pose; the locked value for ``locked``).
         mass: Mass of the link the joint moves [kg], >= 0.
         com: That link's CoM in the joint's distal D-H frame [m].
+        compliant: The modes (of :data:`LOCOMOTION_MODES`, in that order) in which the joint
+            conforms to the terrain; ``None`` (the default) means :data:`DEFAULT_COMPLIANT`
+            for a passive joint and ``()`` for the others (normalised on construction).
     """
 
     name: str
@@ -131,6 +147,17 @@ class Joint:
     q0: float
     mass: float
     com: tuple[float, float, float]
+    compliant: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.compliant is None:
+            modes = DEFAULT_COMPLIANT if self.role == "passive" else ()
+            object.__setattr__(self, "compliant", modes)
+
+    def compliant_in(self, mode: str) -> bool:
+        """Whether the joint conforms to the terrain in ``mode`` (always False unless
+        passive)."""
+        return self.role == "passive" and mode in (self.compliant or ())
 
     @property
     def mid(self) -> float:
@@ -322,9 +349,29 @@ def _parse_joint(f: Fields, scale: float, names: set[str]) -> Joint:
                      f"{in_file_unit(upper)}]", f.data.get("q0"))
     mass = f.float("mass", 0.0, min=0.0, max=MAX_LINK_MASS, unit="kg")
     com = _lengths(f, "com", [0.0, 0.0, 0.0])
+    compliant = _compliant(f, role)
     f.check_unknown(["name", "type", "role", "dh", "lower", "upper", "velocity", "q0",
-                     "mass", "com"])
-    return Joint(name, jtype, role, dh, lower, upper, velocity, q0, mass, com)  # type: ignore[arg-type]
+                     "mass", "com", "compliant"])
+    return Joint(name, jtype, role, dh, lower, upper, velocity, q0, mass, com,  # type: ignore[arg-type]
+                 compliant)
+
+
+def _compliant(f: Fields, role: str) -> tuple[str, ...]:
+    """``compliant``: distinct modes of LOCOMOTION_MODES, for passive joints only; returned
+    in LOCOMOTION_MODES order."""
+    if role != "passive":
+        if f.has("compliant"):
+            raise f.fail("compliant", f"only a passive joint can be compliant; this joint's "
+                         f"role is {role!r}", f.data["compliant"])
+        return ()
+    modes = f.str_list("compliant", list(DEFAULT_COMPLIANT))
+    for k, mode in enumerate(modes):
+        if mode not in LOCOMOTION_MODES:
+            raise f.fail(f"compliant[{k}]", f"unknown mode {mode!r}; modes: "
+                         + ", ".join(LOCOMOTION_MODES), mode)
+    if len(set(modes)) != len(modes):
+        raise f.fail("compliant", f"a mode appears twice in {modes}", modes)
+    return tuple(m for m in LOCOMOTION_MODES if m in modes)
 
 
 def _parse_end(f: Fields, scale: float, limb_kind: str) -> LegEnd:

@@ -1,21 +1,30 @@
 """The contact closure: a Gauss-Newton solve of the body pose (and passive joints) that puts
 a chosen set of contacts on the terrain while the others follow their soft targets.
 
-Unknowns: the body pose increment ``xi`` (6, LOCAL twist: ``T <- T exp6(xi)``), then, in
-walking, the passive joints of the carrying legs (3 each for SILO4's spherical wrist);
-passive joints of swing and lifted legs are held. Rows (contacts in stance order, see
-:mod:`hybrid_qp.sim.plant.contact` for the contact model):
+Unknowns: the body pose increment ``xi`` (6, LOCAL twist: ``T <- T exp6(xi)``), then the
+passive joints compliant in the mode (the description's ``compliant``, ``Stance.passive``):
+in walking those of the carrying feet (the soft contacts; 3 each for SILO4's spherical
+wrist), in rolling those of every stance wheel (a rover's suspension swing). Passive joints
+of swing and lifted feet, and those not compliant in the mode, are held. Rows (contacts in
+stance order, see :mod:`hybrid_qp.sim.plant.contact` for the contact model):
 
 * **hard** (to ``hard_tol``): the gap of each contact of the hard set is 0;
 * **soft** (least squares), per soft contact: two tangential rows (wheels: rolling and
   lateral advance of the carrier-fixed point at the previous contact, minus the commanded
   advance; feet: the tangential mismatch ``B (p - p_F)`` to the foothold), then, for feet,
   three orientation rows ``w_rot * log3(R_F^T R_E)`` ([m/rad] x [rad]: the rim displacement
-  of a rotated foot of size ``w_rot``); in ``Plant.settle`` three rows holding the body
-  ``(x, y, yaw)`` follow.
+  of a rotated foot of size ``w_rot``); then, per compliant wheel, one **spring** row per
+  compliant joint, ``w_spring (q - q0)`` ([m/rad] x [rad]): independent compliant legs leave
+  the body height, roll and pitch free, and the spring rows pick, of the poses that keep the
+  wheels on the ground and rolling without slip, the one nearest the neutral pose (a weak
+  centring spring; it stands for the rocker differential of a real rover); in
+  ``Plant.settle`` three rows holding the body ``(x, y, yaw)`` follow.
 
 Without passive unknowns the contact frames are rigid in B during the solve, so an
-iteration needs no kinematics call; the body-twist columns are analytic.
+iteration needs no kinematics call; the body-twist columns are analytic. A passive column of
+a wheel row is the motion of the carrier-fixed point (the contact, or the material point of
+the no-slip row) ``J_x = R (J_v - [x_C]x J_w)`` (LOCAL frame Jacobian ``(J_v, J_w)`` of the
+carrier, ``x_C`` the point in carrier coordinates).
 
 Solve
 -----
@@ -60,7 +69,8 @@ class ClosureSetup:
     """What one closure solve keeps fixed: soft rows, their targets, the unknowns.
 
     Soft rows: two tangential rows per soft contact (rank ``s`` among the soft contacts ->
-    rows ``2s, 2s+1``), then, for feet, three orientation rows each (``2 ns + 3 s``).
+    rows ``2s, 2s+1``), then, for feet, three orientation rows each (``2 ns + 3 s``), then
+    the spring rows of the free wheels, then the three anchor rows (settle).
     Unknowns: the body increment (6), then the passive joints of the free contacts.
     """
 
@@ -72,7 +82,9 @@ class ClosureSetup:
     adv: np.ndarray                 # (ns, 2)
     RF: np.ndarray                  # (ns, 3, 3)
     free: tuple[bool, ...]          # per contact: its passive joints are unknowns
-    blocks: list[tuple[int, int, np.ndarray, Any]]  # free contact: (j, s, cols, ix rows/cols)
+    blocks: list[tuple[int, int, np.ndarray, Any]]  # free foot: (j, s, cols, ix rows/cols)
+    wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]]  # free wheel: (j, s or -1
+    #                                  when not soft, cols, spring rows)
     n: int                          # number of unknowns
     free_idx: np.ndarray            # qj indices of the passive unknowns (column order)
     rigid: tuple[np.ndarray, np.ndarray] | None  # contact frames in B (no passive unknowns)
@@ -111,6 +123,11 @@ class ClosureSolution:
     margin: float = math.inf
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(3, 3) ``[v]x``: ``[v]x w = v x w``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 class Closure:
     """Residuals, Jacobians and the Gauss-Newton solve of the contact closure.
 
@@ -136,32 +153,44 @@ class Closure:
             else np.zeros(0, dtype=int)
         ns = si.size
         foot = st.kind == "foot"
-        free = tuple(bool(soft[j] and foot and st.passive[j].size) for j in range(st.k))
+        # feet: the passive joints of the carrying (soft) feet; wheels: of every stance wheel
+        free = tuple(bool((soft[j] or not foot) and st.passive[j].size) for j in range(st.k))
         blocks: list[tuple[int, int, np.ndarray, Any]] = []
+        wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]] = []
         n = 6
-        for s, j in enumerate(si):
-            if free[j]:
-                cols = np.arange(n, n + st.passive[j].size)
-                rows = np.array([2 * s, 2 * s + 1, 2 * ns + 3 * s, 2 * ns + 3 * s + 1,
-                                 2 * ns + 3 * s + 2])
-                blocks.append((int(j), s, cols, np.ix_(rows, cols)))
-                n += cols.size
-        free_idx = np.concatenate([st.passive[b[0]] for b in blocks]) if blocks \
-            else np.zeros(0, dtype=int)
+        ms = (5 if foot else 2) * ns if st.target else 0
+        if foot:
+            for s, j in enumerate(si):
+                if free[j]:
+                    cols = np.arange(n, n + st.passive[j].size)
+                    rows = np.array([2 * s, 2 * s + 1, 2 * ns + 3 * s, 2 * ns + 3 * s + 1,
+                                     2 * ns + 3 * s + 2])
+                    blocks.append((int(j), s, cols, np.ix_(rows, cols)))
+                    n += cols.size
+        else:
+            rank = {int(j): s for s, j in enumerate(si)}
+            for j in range(st.k):
+                if free[j]:
+                    m = st.passive[j].size
+                    wheel_blocks.append((j, rank.get(j, -1), np.arange(n, n + m),
+                                         np.arange(ms, ms + m)))
+                    n += m
+                    ms += m
+        free_idx = np.concatenate([st.passive[b[0]] for b in blocks + wheel_blocks]) \
+            if blocks or wheel_blocks else np.zeros(0, dtype=int)
         rigid = None
-        if not blocks:
+        if not blocks and not wheel_blocks:
             self.kin.forward(pin.SE3.Identity(), qj)
             rigid = self.kin.frames(st.fids)
 
         def sub(a: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
             return np.zeros((ns,) + shape) if a is None else a[si]
 
-        ms = (5 if foot else 2) * ns if st.target else 0
         return ClosureSetup(soft_idx=si, ms=ms + (3 if st.anchor is not None else 0),
                             M=sub(st.M, (3,)), P=sub(st.P, (3,)), Dirs=sub(st.Dirs, (2, 3)),
                             adv=sub(st.adv, (2,)), RF=sub(st.RF, (3, 3)), free=free,
-                            blocks=blocks, n=n, free_idx=free_idx, rigid=rigid,
-                            anchor=st.anchor)
+                            blocks=blocks, wheel_blocks=wheel_blocks, n=n, free_idx=free_idx,
+                            rigid=rigid, anchor=st.anchor)
 
     def evaluate(self, T: pin.SE3, qj: np.ndarray, st: Stance, pr: ClosureSetup,
                  jac: bool) -> Residuals:
@@ -209,6 +238,10 @@ class Closure:
                     Re = pr.RF[s].T @ Rs[j]
                     Re_all.append(Re)
                     res[2 * ns + 3 * s:2 * ns + 3 * s + 3] = wr * pin.log3(Re)
+        w_sp = self.options.w_spring
+        for j, _s, _cols, rows in pr.wheel_blocks:
+            idx = st.passive[j]
+            res[rows] = w_sp * (qj[idx] - self.model.q0[idx])
         if pr.anchor is not None:
             rpy = pin.rpy.matrixToRpy(R_B)
             dyaw = math.remainder(float(rpy[2]) - pr.anchor[2], 2.0 * math.pi)
@@ -253,6 +286,13 @@ class Closure:
             Jp = Rs[j] @ J6[:3]
             C[j, cols] = nh[j] @ Jp
             A[ix] = np.vstack([pr.Dirs[s] @ Jp, Jl_all[s] @ (Rs[j] @ J6[3:])])
+        for j, s, cols, rows in pr.wheel_blocks:
+            J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
+            Jv, Jw = Rs[j] @ J6[:3], Rs[j] @ J6[3:]
+            C[j, cols] = nh[j] @ (Jv - _skew(point[j] - ps[j]) @ Jw)
+            if s >= 0:
+                A[2 * s:2 * s + 2, cols] = pr.Dirs[s] @ (Jv - _skew(X[s] - ps[j]) @ Jw)
+            A[rows, cols] = w_sp * np.eye(cols.size)
         return Residuals(gap, point, Rs, ps, res, normal, C, A)
 
     def geometry(self, T: pin.SE3, qj: np.ndarray, st: Stance) -> Residuals:

@@ -2,8 +2,8 @@
 
 Per-leg arrays follow ``model.legs``; points and directions are in the world frame W [m].
 
-Rolling (wheels free, legs rigid during the closure)
-----------------------------------------------------
+Rolling (wheels free; legs rigid but for their joints compliant while rolling)
+------------------------------------------------------------------------------
 A wheel is a disc of radius ``r``: hub ``o`` at the origin of the frame ``"<leg>/carrier"``,
 axle ``a`` = that frame's z axis (world). On a terrain with upward unit normal ``n`` its
 contact point is the disc point lowest along ``n``::
@@ -36,11 +36,11 @@ Mode and stance changes (at the start of a step, at the previous configuration)
 --------------------------------------------------------------------------------
 rolling -> walking locks the wheels and plants every stance leg's current leg-end pose,
 snapped onto the terrain (``z = h(x, y)``), as its foothold; walking -> rolling unlocks the
-wheels, locks the passive joints where they are and drops the footholds (the joint locks are
-the plant's integration, :mod:`~hybrid_qp.sim.plant.plant`). In walking a leg
-leaving stance releases its foothold; a leg entering stance plants one at its current
-leg-end pose snapped onto the terrain (a foot above the ground stays lifted until it
-touches).
+wheels, locks the passive joints not compliant in rolling where they are and drops the
+footholds (the joint locks are the plant's integration, :mod:`~hybrid_qp.sim.plant.plant`).
+In walking a leg leaving stance releases its foothold; a leg entering stance plants one at
+its current leg-end pose snapped onto the terrain (a foot above the ground stays lifted
+until it touches).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.geometry import cross3
 from hybrid_qp.robot.model import KinematicsModel, LimbIndex
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
-from hybrid_qp.sim.plant.state import PlantState
+from hybrid_qp.sim.plant.state import MODES, PlantState
 from hybrid_qp.sim.terrain import Terrain, surface_normal
 
 __all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "disc_fixed_point", "tangent_bases"]
@@ -73,9 +73,11 @@ class Stance:
     coordinates), ``P`` (k, 3) those contacts, ``Dirs`` (k, 2, 3) rolling and lateral
     directions there, ``adv`` (k, 2) rows ``(r dtheta (1 - slip), 0)`` [m]; feet: ``P`` (k, 3)
     foothold positions, ``Dirs`` (k, 2, 3) tangent bases there, ``RF`` (k, 3, 3) foothold
-    orientations. ``anchor`` (settle only): body ``(x, y, yaw)`` to stay at, three extra
-    soft rows after the contact rows. ``dq_guess`` (n_joints,): warm-start increments of the
-    passive unknowns (their rates over the previous step times dt).
+    orientations. ``passive`` (per leg, indices in ``qj``): its passive joints compliant in
+    this mode, ``iv`` their velocity indices in the Pinocchio model. ``anchor`` (settle
+    only): body ``(x, y, yaw)`` to stay at, three extra soft rows after the contact rows.
+    ``dq_guess`` (n_joints,): warm-start increments of the passive unknowns (their rates
+    over the previous step times dt).
     """
 
     kind: str
@@ -152,6 +154,8 @@ class Contacts:
         radius: (n_legs,) wheel radii [m] (0 for a leg without a wheel).
         wheel_idx: (n_legs,) index of each leg's wheel joint in ``qj`` (-1 for none).
         leg_passive: Per leg: indices of its passive joints in ``qj``.
+        leg_compliant: Per mode, per leg: indices of its passive joints compliant in that
+            mode (the description's ``compliant``), the closure's unknowns for that leg.
         rolling_sign: Per leg ``s_i`` (module docstring): +1 when the physical rolling
             direction ``a x n`` of a positive wheel rate agrees with the leg-end x axis.
         n_est: (n_legs, 3) the last terrain normal found at each wheel contact: the warm
@@ -167,6 +171,10 @@ class Contacts:
         self.leg_names: tuple[str, ...] = tuple(li.limb.name for li in self.legs)
         self.leg_passive = [np.array([k for k in li.joints if model.roles[k] == "passive"],
                                      dtype=int) for li in self.legs]
+        self.leg_compliant = {mode: [np.array([k for k in li.joints
+                                               if model.joints[k].compliant_in(mode)],
+                                              dtype=int) for li in self.legs]
+                              for mode in MODES}
         self.radius = np.array([float(li.limb.end.radius) if li.wheel is not None else 0.0
                                 for li in self.legs])
         self.wheel_idx = np.array([-1 if li.wheel is None else li.wheel for li in self.legs])
@@ -201,7 +209,7 @@ class Contacts:
             fids = [self.legs[i].carrier_frame for i in legs]
         else:
             fids = [self.legs[i].end_frame for i in legs]
-        passive = [self.leg_passive[i] for i in legs]
+        passive = [self.leg_compliant[mode][i] for i in legs]
         return Stance(kind="wheel" if mode == "rolling" else "foot",
                       legs=np.array(legs, dtype=int), fids=fids,
                       radii=self.radius[np.array(legs, dtype=int)], passive=passive,

@@ -41,6 +41,8 @@ class PlantOptions:
             matrix [m or rad].
         max_step: Largest Gauss-Newton step (infinity norm) [m or rad].
         w_rot: Weight of the foot orientation residual in walking [m/rad].
+        w_spring: Weight of the centring spring rows of the passive joints compliant while
+            rolling (:mod:`~hybrid_qp.sim.plant.closure`) [m/rad].
         wheel_slip: Fraction of the commanded wheel rotation lost at the ground, in [0, 1).
         wheel_slip_noise: Standard deviation of a per-wheel, per-step random addition to the
             slip fraction (the sum is clipped to [0, 1]).
@@ -69,6 +71,7 @@ class PlantOptions:
     damping: float = 1e-6
     max_step: float = 0.2
     w_rot: float = 0.05
+    w_spring: float = 0.01
     wheel_slip: float = 0.0
     wheel_slip_noise: float = 0.0
     slip_seed: int = 0
@@ -83,7 +86,7 @@ class PlantOptions:
     def __post_init__(self) -> None:
         fl = Fields({f.name: _plain(getattr(self, f.name)) for f in fields(self)},
                     source="PlantOptions")
-        for name in ("hard_tol", "step_tol", "touch_tol", "max_step", "w_rot"):
+        for name in ("hard_tol", "step_tol", "touch_tol", "max_step", "w_rot", "w_spring"):
             fl.float(name, min=0.0, strict_min=True)
         for name in ("com_tol", "damping", "wheel_slip_noise", "imu_noise", "passive_relax"):
             fl.float(name, min=0.0)

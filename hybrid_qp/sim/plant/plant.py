@@ -23,9 +23,13 @@ Joints (by role, see :mod:`hybrid_qp.robot.description`):
 * ``wheel``: integrated like active joints in ``rolling`` (rate saturated at the wheel's
   velocity limit, position unbounded); locked (held) in ``walking``, where the locked
   wheel is the foot.
-* ``passive``: never commanded. Locked (held where they are) in ``rolling``; compliant in
-  ``walking``: unknowns of the closure for the legs that carry the robot, held otherwise
-  (a swing foot's spring back towards ``q0`` with time constant ``passive_relax``).
+* ``passive``: never commanded. In each mode, a passive joint is **compliant** when its
+  description lists the mode in ``compliant`` (default ``["walking"]``, SILO4's wrists) and
+  held where it is otherwise. Compliant joints are unknowns of the closure: in ``walking``
+  for the feet that carry the robot, in ``rolling`` for every stance wheel (a rover's
+  suspension: the wheel conforms to the ground, see :mod:`~hybrid_qp.sim.plant.support`);
+  those of a leg out of stance spring back towards ``q0`` with time constant
+  ``passive_relax``; those of a lifted leg are held.
 * ``locked``: held.
 
 Diagnostics of a step (:class:`~hybrid_qp.sim.plant.state.PlantStep`): rolling,
@@ -215,14 +219,15 @@ class Plant:
         ref = self.contacts.targets(state, st, new_mode) if legs else np.zeros((0, 3))
         rate, saturated, rate_worst = self._saturate(qd, new_mode)
         q_new, nviol, worst = self._integrate(state, rate, dt)
-        if new_mode == "walking" and o.passive_relax > 0.0:
-            # a lifted foot's compliant joints spring back towards their neutral pose q0
-            # (first order, time constant passive_relax): without it the wrists stay wound up
-            # at their limits after a walk and the locked wheels roll tilted and mis-steered
+        if o.passive_relax > 0.0:
+            # a leg out of stance: its joints compliant in this mode spring back towards
+            # their neutral pose q0 (first order, time constant passive_relax): without it
+            # the wrists stay wound up at their limits after a walk and the locked wheels
+            # roll tilted and mis-steered
             a = 1.0 - math.exp(-dt / o.passive_relax)
             for i in range(n):
-                if not new_stance[i]:
-                    idx = self.contacts.leg_passive[i]
+                idx = self.contacts.leg_compliant[new_mode][i]
+                if not new_stance[i] and idx.size:
                     q_new[idx] += a * (self.model.q0[idx] - q_new[idx])
         if new_mode == "rolling" and legs:
             dtheta = (q_new - state.qj)[self.contacts.wheel_idx[st.legs]]

@@ -16,12 +16,27 @@ quadrilateral this reproduces statics: the robot rocks on its "high" diagonal an
 the triangle that holds the CoM. Soft (no-slip) rows are kept only for legs that carried at
 the previous step: a leg touching down has none in that step (it lands where it lands).
 
+Compliant legs
+--------------
+A stance wheel whose leg has passive joints compliant while rolling (the description's
+``compliant``, e.g. a rover's suspension swing) **conforms**: it is always hard, its
+compliant joints being closure unknowns, and the triples above are chosen among the rigid
+wheels only (none when every wheel conforms). When the solve leaves a conforming wheel's
+joint at a limit (its compliance ran out), that wheel is held there (the joint no longer an
+unknown) and tried released from the hard set, one such wheel at a time: if it then
+penetrates, it pushes on the ground and stays hard, as a rigid contact at its stop;
+otherwise it lifts (or just touches), held up by its stop. The wheels found lifting are
+released together (any of them that then penetrates is made hard again). If these solves
+fail while the first one converged, the first is used (every wheel down, some at their
+stops). Without compliant legs the selection is the rigid one, unchanged.
+
 Points are world xy [m]; polygons are counter-clockwise.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from itertools import combinations
 
 import numpy as np
@@ -92,7 +107,7 @@ def candidate_triples(ref_points: np.ndarray, carried: set[int]) -> list[tuple[i
 def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
                    prev_support: set[int], ref_points: np.ndarray
                    ) -> tuple[ClosureSolution, int]:
-    """Pick the support triple and solve (module docstring).
+    """Pick the support (hard set) and solve (module docstring).
 
     Args:
         closure: The closure to solve with.
@@ -111,26 +126,41 @@ def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
     # soft (no-slip) rows for the legs that carried at the previous step; a leg touching
     # down this step has none (it is re-planted where it lands)
     carried = {j for j in range(k) if legs[j] in prev_support}
+    conforming = [j for j in range(k) if st.kind == "wheel" and st.passive[j].size]
+    rigid = [j for j in range(k) if j not in conforming]
+    if conforming:
+        triples = [tuple(rigid[t] for t in tri)
+                   for tri in candidate_triples(ref_points[rigid],
+                                                {t for t, j in enumerate(rigid) if j in carried})
+                   ] if rigid else [()]
+    else:
+        triples = candidate_triples(ref_points, carried)
     total = 0
     best: ClosureSolution | None = None
     best_key: tuple[float, ...] = ()
-    for tri in candidate_triples(ref_points, carried):
-        others = [j for j in range(k) if j not in tri]
-        keep = set(carried)
-        for attempt in range(3):
-            soft = tuple(st.target and j in keep for j in range(k))
-            sol = closure.solve(T0, qj0, st, tri, soft)
-            total += sol.iterations
-            if not sol.finite:
-                break
-            gone = {j for j in keep if j not in tri
-                    and abs(float(sol.ev.gap[j])) > o.touch_tol}
-            if not gone or attempt == 2:
-                break
-            keep -= gone
+    for tri in triples:
+        if conforming:
+            sol, hard, iters = _solve_conforming(closure, T0, qj0, st, tri, conforming,
+                                                 carried)
+            total += iters
+        else:
+            hard = tri
+            keep = set(carried)
+            for attempt in range(3):
+                soft = tuple(st.target and j in keep for j in range(k))
+                sol = closure.solve(T0, qj0, st, tri, soft)
+                total += sol.iterations
+                if not sol.finite:
+                    break
+                gone = {j for j in keep if j not in tri
+                        and abs(float(sol.ev.gap[j])) > o.touch_tol}
+                if not gone or attempt == 2:
+                    break
+                keep -= gone
+        others = [j for j in range(k) if j not in hard]
         touching = {j for j in others if abs(float(sol.ev.gap[j])) <= o.touch_tol} \
             if sol.finite else set()
-        sol.carrying = tuple(sorted(set(tri) | touching))
+        sol.carrying = tuple(sorted(set(hard) | touching))
         if not sol.finite:
             key: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
         else:
@@ -147,3 +177,55 @@ def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
             best, best_key = sol, key
     assert best is not None  # candidate_triples is never empty
     return best, total
+
+
+def _solve_conforming(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
+                      tri: tuple[int, ...], conforming: list[int], carried: set[int]
+                      ) -> tuple[ClosureSolution, tuple[int, ...], int]:
+    """Solve with the conforming wheels hard (module docstring, *Compliant legs*).
+
+    Returns the solution, its hard set and the Gauss-Newton iterations spent.
+    """
+    o = closure.options
+    k = st.k
+    lo, hi = closure.model.lower, closure.model.upper
+
+    def solve(stc: Stance, q: np.ndarray, hard: set[int], soft: set[int]
+              ) -> tuple[ClosureSolution, tuple[int, ...]]:
+        h = tuple(sorted(hard))
+        return closure.solve(T0, q, stc, h, tuple(st.target and j in soft
+                                                  for j in range(k))), h
+
+    hard = set(tri) | set(conforming)
+    first, h_first = sol, h = solve(st, qj0, hard, carried)
+    total = sol.iterations
+    # joints at a stop: where the solve left them (its last iterate if it failed)
+    q_ref = sol.qj if np.isfinite(sol.qj).all() else qj0
+    stops = {j for j in conforming
+             if np.any((q_ref[st.passive[j]] <= lo[st.passive[j]])
+                       | (q_ref[st.passive[j]] >= hi[st.passive[j]]))}
+    if not stops:
+        return sol, h, total
+    # the wheels whose compliance ran out: held at their stops; one released from the hard
+    # set lifts (its stop holds it up) unless it then penetrates (it pushes on the ground)
+    q = qj0.copy()
+    empty = np.zeros(0, dtype=int)
+    for j in stops:
+        q[st.passive[j]] = q_ref[st.passive[j]]
+    held = replace(st, passive=[empty if j in stops else p for j, p in enumerate(st.passive)],
+                   iv=[empty if j in stops else v for j, v in enumerate(st.iv)])
+    lift = set()
+    for j in sorted(stops):
+        test, _ = solve(held, q, hard - {j}, carried - {j})
+        total += test.iterations
+        if test.finite and float(test.ev.gap[j]) >= -o.touch_tol:
+            lift.add(j)
+    sol, h = solve(held, q, hard - lift, carried - lift)
+    total += sol.iterations
+    pushing = {j for j in lift if not sol.finite or float(sol.ev.gap[j]) < -o.touch_tol}
+    if pushing:  # released together, some of them do push
+        sol, h = solve(held, q, (hard - lift) | pushing, carried - (lift - pushing))
+        total += sol.iterations
+    if first.converged and not (sol.finite and sol.converged):
+        return first, h_first, total  # every wheel on the ground, some at their stops
+    return sol, h, total
