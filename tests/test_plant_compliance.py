@@ -147,6 +147,24 @@ def test_rover_wheel_hangs_at_its_stop_over_a_dip(rover_model):
     assert res.converged and res.lifted == ("lm",) and res.max_gap > 0.0
 
 
+def test_rover_lifted_leg_swing_springs_back_while_rolling(rover_model):
+    """A leg out of stance: its rolling-compliant swing relaxes to q0 (passive_relax)."""
+    m = rover_model
+    plant = Plant(m, FlatTerrain())
+    lm = plant.leg_names.index("lm")
+    k = m.legs[lm].chain[0]
+    q = m.q0.copy()
+    q[k] = 0.3
+    stance = tuple(i != lm for i in range(6))
+    s = plant.settle(pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.18])), q, "rolling", stance)
+    assert s.support == stance and s.qj[k] == 0.3
+    for _ in range(50):
+        s = plant.step(s, np.zeros(m.n_joints), DT).state
+    a = math.exp(-50 * DT / plant.options.passive_relax)
+    assert s.qj[k] == pytest.approx(0.3 * a, rel=1e-9)
+    assert all(s.support[i] for i in range(6) if i != lm)
+
+
 @pytest.mark.parametrize("soft", [True, False])
 def test_compliant_wheel_jacobians_match_finite_differences(rover_model, soft):
     m = rover_model
