@@ -8,6 +8,7 @@ consistent walking rates, and finite differences of the closure residuals.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -87,6 +88,33 @@ def foot_gap(model: KinematicsModel, terrain: Any, leg: int, qj: np.ndarray,
     return float(p[2] - terrain.height(p[0], p[1]))
 
 
+def walking_gap(model: KinematicsModel, terrain: Any, leg: int, qj: np.ndarray,
+                T: pin.SE3) -> float:
+    """The gap of a walking leg: its locked wheel's rim (radius > 0), else its leg-end."""
+    r = float(model.legs[leg].limb.end.radius)
+    return rim_gap(model, terrain, leg, qj, T, r) if r > 0.0 \
+        else foot_gap(model, terrain, leg, qj, T)
+
+
+@pytest.fixture(scope="module")
+def point_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
+    """SILO4 with point feet: the same kinematics, but leg ends of radius 0, so that a walking
+    leg touches with its leg-end origin (the plant's contact model before the locked wheel
+    touched with its rim)."""
+    d = silo4_model.description
+    limbs = tuple(dataclasses.replace(lb, end=dataclasses.replace(lb.end, kind="foot",
+                                                                   radius=0.0))
+                  if lb.kind == "leg" else lb for lb in d.limbs)
+    return KinematicsModel(dataclasses.replace(d, limbs=limbs))
+
+
+FEET = ("rim", "point")  # walking contact models: SILO4's locked wheels, point feet
+
+
+def walking_model(request: Any, feet: str) -> KinematicsModel:
+    return request.getfixturevalue("silo4_model" if feet == "rim" else "point_foot_model")
+
+
 def consistent_rates(model: KinematicsModel, state: PlantState, v_B: np.ndarray) -> np.ndarray:
     """Active joint rates that keep every stance foot fixed (u_ei' = 0) under body twist v_B.
 
@@ -134,20 +162,32 @@ def test_settle_flat_rolling_puts_all_wheels_down(silo4_model):
     assert plant.rolling_sign == (1.0, 1.0, 1.0, 1.0)  # SILO4: a x n agrees with x_E
 
 
-def test_settle_walking_plants_footholds_on_terrain(silo4_model):
-    m = silo4_model
+@pytest.mark.parametrize("feet", FEET)
+def test_settle_walking_plants_footholds_on_terrain(request, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, False, True))
     assert s.stance == (True, True, False, True) and s.footholds[2] is None
     for i in (0, 1, 3):
         F = s.footholds[i]
-        assert F.translation[2] == pytest.approx(terrain.height(*F.translation[:2]), abs=1e-12)
-        assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
         E = m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B)
         np.testing.assert_allclose(F.translation, E.translation, atol=1e-9)
         np.testing.assert_allclose(F.rotation, E.rotation, atol=1e-12)
-    assert all(c is None for c in s.wheel_contacts)
+        if feet == "point":  # the leg-end origin is on the terrain
+            assert F.translation[2] == pytest.approx(terrain.height(*F.translation[:2]),
+                                                     abs=1e-12)
+            assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
+        else:  # the locked wheel's rim touches, at its contact point
+            assert abs(rim_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
+            c = s.wheel_contacts[i]
+            assert c[2] == pytest.approx(terrain.height(c[0], c[1]), abs=1e-9)
+            hub = m.frame_pose(m.legs[i].carrier_frame, s.qj, s.T_world_B).translation
+            assert np.linalg.norm(c - hub) == pytest.approx(R_WHEEL, abs=1e-12)
+    if feet == "point":
+        assert all(c is None for c in s.wheel_contacts)
+    else:
+        assert s.wheel_contacts[2] is None
 
 
 # ---------------------------------------------------------------------------------------
@@ -185,9 +225,10 @@ def test_rolling_random_commands_keep_wheels_on_terrain(silo4_model, terrain_nam
         assert sum(s.support) >= 3  # unequal legs or bumps: a rigid robot rocks onto 3
 
 
+@pytest.mark.parametrize("feet", FEET)
 @pytest.mark.parametrize("terrain_name", ["flat", "bumps"])
-def test_walking_random_commands_keep_feet_on_terrain(silo4_model, terrain_name):
-    m = silo4_model
+def test_walking_random_commands_keep_feet_on_terrain(request, terrain_name, feet):
+    m = walking_model(request, feet)
     terrain = TERRAINS[terrain_name]()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, True, False))
@@ -210,7 +251,7 @@ def test_walking_random_commands_keep_feet_on_terrain(silo4_model, terrain_name)
             if not stance[i]:
                 assert s.footholds[i] is None
                 continue
-            gap = foot_gap(m, terrain, i, s.qj, s.T_world_B)
+            gap = walking_gap(m, terrain, i, s.qj, s.T_world_B)
             assert gap >= -1e-6
             if s.support[i]:
                 assert abs(gap) <= 1e-6
@@ -435,8 +476,9 @@ def test_walking_passive_joints_stop_at_their_limits(silo4_model):
     assert max(residuals[:30]) < 1e-5 < 1e-4 < residuals[-1]  # consistent until clamped
 
 
-def test_walking_inconsistent_rates_slip_but_stay_on_terrain(silo4_model):
-    m = silo4_model
+@pytest.mark.parametrize("feet", FEET)
+def test_walking_inconsistent_rates_slip_but_stay_on_terrain(request, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, True, False))
@@ -451,7 +493,7 @@ def test_walking_inconsistent_rates_slip_but_stay_on_terrain(silo4_model):
         residuals.append(res.contact_residual)
         assert res.converged and res.height_error <= 1e-6
         for i in range(3):
-            assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) <= 1e-6
+            assert abs(walking_gap(m, terrain, i, s.qj, s.T_world_B)) <= 1e-6
     assert min(residuals) > 1e-7 and max(residuals) > 1e-5
 
 
@@ -618,14 +660,16 @@ def test_mode_and_stance_changes(silo4_model):
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.2]), m.q0, "rolling")
     wheels = [li.wheel for li in m.legs]
     passive = np.array(m.roles) == "passive"
-    # rolling -> walking: footholds at the leg-end frames, wheels locked
+    # rolling -> walking: footholds at the leg-end frames, wheels locked, the discs still
+    # touching at the same points
     res = plant.step(s, forward_rates(m, 3.0), DT, mode="walking")
     w = res.state
-    assert w.mode == "walking" and all(c is None for c in w.wheel_contacts)
+    assert w.mode == "walking"
     np.testing.assert_array_equal(w.qj[wheels], s.qj[wheels])
     for i in range(4):
         E = m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B)
         np.testing.assert_allclose(w.footholds[i].homogeneous, E.homogeneous, atol=1e-9)
+        np.testing.assert_allclose(w.wheel_contacts[i], s.wheel_contacts[i], atol=1e-9)
     np.testing.assert_allclose(w.T_world_B.homogeneous, s.T_world_B.homogeneous, atol=1e-9)
     # four feet: shift the body 2 cm towards leg3 (left back), into the triangle of legs
     # 1, 3, 4, with consistent rates (as a crawl gait does before lifting leg2)
@@ -646,19 +690,22 @@ def test_mode_and_stance_changes(silo4_model):
         res = plant.step(w, qd, DT, stance=(True, False, True, True))
         w = res.state
         assert res.converged and res.contact_residual < 1e-9
-    assert w.footholds[1] is None and w.stance == (True, False, True, True)
+    assert w.footholds[1] is None and w.wheel_contacts[1] is None
+    assert w.stance == (True, False, True, True)
     assert w.qj[hip2] == pytest.approx(s.qj[hip2] + 0.05, abs=0.02)
     E2 = m.frame_pose(m.legs[1].end_frame, w.qj, w.T_world_B)
     assert E2.translation[2] > 0.01
-    # entering stance: planted at the current leg-end pose snapped onto the terrain; that
-    # foot is above the ground, so it stays lifted while the others carry
+    # entering stance: planted at the current leg-end pose, its contact the lowest point of
+    # its disc; that wheel is above the ground, so it stays lifted while the others carry
     res = plant.step(w, np.zeros(m.n_joints), DT, stance=(True,) * 4)
     np.testing.assert_allclose(res.state.T_world_B.homogeneous, w.T_world_B.homogeneous,
                                atol=1e-12)
     F = res.state.footholds[1]
-    np.testing.assert_allclose(F.translation[:2], E2.translation[:2], atol=1e-9)
-    assert F.translation[2] == 0.0 and np.allclose(F.rotation, E2.rotation, atol=1e-9)
-    assert res.lifted == ("leg2",) and res.max_gap == pytest.approx(E2.translation[2], abs=1e-6)
+    np.testing.assert_allclose(F.homogeneous, E2.homogeneous, atol=1e-9)
+    gap2 = rim_gap(m, plant.terrain, 1, w.qj, w.T_world_B)
+    assert 0.01 < gap2 <= E2.translation[2] + 1e-12
+    assert res.state.wheel_contacts[1][2] == pytest.approx(gap2, abs=1e-9)
+    assert res.lifted == ("leg2",) and res.max_gap == pytest.approx(gap2, abs=1e-9)
     # lower it back: it touches again and carries
     w = res.state
     for _ in range(10):
@@ -672,6 +719,59 @@ def test_mode_and_stance_changes(silo4_model):
     assert all(F is None for F in r.footholds) and all(c is not None for c in r.wheel_contacts)
     np.testing.assert_array_equal(r.qj[passive], w.qj[passive])
     assert res.converged and res.height_error <= 1e-6
+
+
+def _wound(model: KinematicsModel) -> np.ndarray:
+    """q0 with every wrist turned (the coaxial ``sole`` joint rolls the leg-end origin 0.25
+    rad up the rim: it sits r (1 - cos 0.25) = 1.9 mm above the disc's lowest point)."""
+    q = model.q0.copy()
+    for li in model.legs:
+        for name, v in (("ankle", 0.25), ("heel", -0.15), ("sole", 0.25)):
+            q[model.joint_names.index(f"{li.limb.name}/{name}")] = v
+    return q
+
+
+def _moved(a: PlantState, b: PlantState) -> tuple[float, float]:
+    """Body translation [m] and rotation [rad] from state ``a`` to state ``b``."""
+    return (float(np.linalg.norm(b.T_world_B.translation - a.T_world_B.translation)),
+            float(np.linalg.norm(pin.log3(a.T_world_B.rotation.T @ b.T_world_B.rotation))))
+
+
+@pytest.mark.parametrize("terrain_name", ["flat", "bumps"])
+def test_mode_switch_does_not_move_the_body(silo4_model, point_foot_model, terrain_name):
+    """Issue 10: a mode switch with no joint command moves the body < 0.5 mm, both ways.
+
+    The locked wheel keeps touching with its rim (the rolling contact). The point-foot model
+    (the leg-end origin touches in walking, as the plant had it before) moves the same
+    states by more than 0.5 mm (1.3 mm on flat ground, 1.8-1.9 mm and 0.12 deg on the
+    bumps): with the wrists turned the leg-end origin is not the disc's lowest point."""
+    m = silo4_model
+    terrain = TERRAINS[terrain_name]()
+    plant, point = Plant(m, terrain), Plant(point_foot_model, terrain)
+    zero = np.zeros(m.n_joints)
+    guess = rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.3])
+    s = plant.settle(guess, _wound(m), "rolling")
+    for _ in range(5):
+        s = plant.step(s, forward_rates(m, 2.0), DT).state
+    # rolling -> walking
+    res = plant.step(s, zero, DT, mode="walking")
+    d, a = _moved(s, res.state)
+    assert res.converged and res.state.mode == "walking" and res.height_error <= 1e-9
+    assert d < 0.5e-3 and a < 1e-5
+    assert d < 1e-9 and a < 1e-9  # the previous configuration already closes the contacts
+    assert _moved(s, point.step(s, zero, DT, mode="walking").state)[0] > 1e-3
+    w = res.state
+    for _ in range(3):
+        w = plant.step(w, zero, DT).state
+    # walking -> rolling
+    res = plant.step(w, zero, DT, mode="rolling")
+    d, a = _moved(w, res.state)
+    assert res.converged and res.state.mode == "rolling" and res.height_error <= 1e-9
+    assert d < 0.5e-3 and a < 1e-5
+    assert d < 1e-9 and a < 1e-9
+    # the old geometry: the point feet of a walking state on the ground, then the discs
+    wp = point.settle(guess, _wound(m), "walking")
+    assert _moved(wp, plant.step(wp, zero, DT, mode="rolling").state)[0] > 1e-3
 
 
 class _HoleTerrain:
@@ -722,9 +822,10 @@ def test_failed_closure_never_lets_nan_in(silo4_model):
 # ---------------------------------------------------------------------------------------
 # closure Jacobians vs finite differences
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("mode", ["rolling", "walking"])
-def test_closure_jacobians_match_finite_differences(silo4_model, mode):
-    m = silo4_model
+@pytest.mark.parametrize("mode, feet", [("rolling", "rim"), ("walking", "rim"),
+                                        ("walking", "point")])
+def test_closure_jacobians_match_finite_differences(request, mode, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     rng = np.random.default_rng(2)

@@ -6,12 +6,16 @@ walking, the passive joints of the carrying legs (3 each for SILO4's spherical w
 passive joints of swing and lifted legs are held. Rows (contacts in stance order, see
 :mod:`hybrid_qp.sim.plant.contact` for the contact model):
 
-* **hard** (to ``hard_tol``): the gap of each contact of the hard set is 0;
-* **soft** (least squares), per soft contact: two tangential rows (wheels: rolling and
+* **hard** (to ``hard_tol``): the gap of each contact of the hard set is 0 (a disc contact,
+  in rolling and for a walking leg with a wheel: its lowest disc point; a point foot: its
+  leg-end origin);
+* **soft** (least squares), per soft contact: two tangential rows (rolling: rolling and
   lateral advance of the carrier-fixed point at the previous contact, minus the commanded
-  advance; feet: the tangential mismatch ``B (p - p_F)`` to the foothold), then, for feet,
-  three orientation rows ``w_rot * log3(R_F^T R_E)`` ([m/rad] x [rad]: the rim displacement
-  of a rotated foot of size ``w_rot``); in ``Plant.settle`` three rows holding the body
+  advance; walking: the tangential displacement ``B (x - x_old)`` of the frame-fixed point
+  at the previous contact, i.e. of the carrier-fixed rim point of a locked wheel or of a
+  point foot's origin from its foothold), then, in walking, three orientation rows
+  ``w_rot * log3(R_F^T R)`` of the contact frame ([m/rad] x [rad]: the rim displacement of
+  a rotated foot of size ``w_rot``); in ``Plant.settle`` three rows holding the body
   ``(x, y, yaw)`` follow.
 
 Without passive unknowns the contact frames are rigid in B during the solve, so an
@@ -85,10 +89,12 @@ class Residuals:
 
     gap: np.ndarray                 # (k,) contact height above the terrain [m]
     point: np.ndarray               # (k, 3) contact points in W
-    R: np.ndarray                   # (k, 3, 3) frame rotations (carrier / leg-end)
-    p: np.ndarray                   # (k, 3) frame origins
+    R: np.ndarray                   # (k, 3, 3) contact frame rotations (carrier for a
+    #                                 disc contact, leg-end for a point foot)
+    p: np.ndarray                   # (k, 3) their origins
     res: np.ndarray                 # (ms,) soft residuals
-    normal: np.ndarray | None = None  # (k, 3) wheels: terrain normals at the contacts
+    normal: np.ndarray | None = None  # (k, 3) terrain normals at the contacts (always when
+    #                                   every contact is a disc, else after a Jacobian pass)
     C: np.ndarray | None = None     # (k, n) d gap / d unknowns
     A: np.ndarray | None = None     # (ms, n) d res / d unknowns
 
@@ -188,14 +194,19 @@ class Closure:
         si = pr.soft_idx
         ns = si.size
         wheel = st.kind == "wheel"
-        if wheel:
+        rim = st.rim
+        disc = bool(rim.all())
+        if disc:
             point, n, h = self.contacts.disc_contacts(ps, Rs[:, :, 2], st.radii, st.legs)
-            gap = point[:, 2] - h
-            X = np.einsum("kij,kj->ki", Rs[si], pr.M) + ps[si] if ns else ps[si]
-        else:
-            point = ps
-            gap = ps[:, 2] - np.asarray(self.terrain.height(ps[:, 0], ps[:, 1]), dtype=float)
-            X = ps[si]
+        else:  # point feet, and the discs of walking legs with a wheel
+            point = ps.copy()
+            h = np.asarray(self.terrain.height(ps[:, 0], ps[:, 1]), dtype=float)
+            if rim.any():
+                point[rim], n_rim, h[rim] = self.contacts.disc_contacts(
+                    ps[rim], Rs[rim, :, 2], st.radii[rim], st.legs[rim])
+        gap = point[:, 2] - h
+        # the frame-fixed points at the previous contacts (M = 0: a point foot's origin)
+        X = np.einsum("kij,kj->ki", Rs[si], pr.M) + ps[si] if ns else ps[si]
         res = np.empty(pr.ms)
         Re_all = []
         if ns:
@@ -213,10 +224,10 @@ class Closure:
             rpy = pin.rpy.matrixToRpy(R_B)
             dyaw = math.remainder(float(rpy[2]) - pr.anchor[2], 2.0 * math.pi)
             res[-3:] = (t_B[0] - pr.anchor[0], t_B[1] - pr.anchor[1], dyaw)
-        normal = n if wheel else None
+        normal = n if disc else None
         if not jac:
             return Residuals(gap, point, Rs, ps, res, normal)
-        if wheel:
+        if disc:
             nh = n / n[:, 2:3]
         else:
             gx, gy = self.terrain.gradient(ps[:, 0], ps[:, 1])
@@ -225,6 +236,9 @@ class Closure:
             nh[:, 1] = -np.asarray(gy, dtype=float)
             nh[:, 2] = 1.0
             normal = surface_normal(gx, gy)
+            if rim.any():
+                normal[rim] = n_rim
+                nh[rim] = n_rim / n_rim[:, 2:3]
         # body columns of the k gap rows and the 2 ns tangential rows, in one batch
         k = st.k
         if ns:
@@ -249,10 +263,14 @@ class Closure:
             A[-3:-1, :3] = R_B[:2]
             A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
         for j, s, cols, ix in pr.blocks:
+            # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o)
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jp = Rs[j] @ J6[:3]
-            C[j, cols] = nh[j] @ Jp
-            A[ix] = np.vstack([pr.Dirs[s] @ Jp, Jl_all[s] @ (Rs[j] @ J6[3:])])
+            Jw = Rs[j] @ J6[3:]
+            C[j, cols] = nh[j] @ Jp + cross3(point[j] - ps[j], nh[j]) @ Jw
+            dX = X[s] - ps[j]
+            A[ix] = np.vstack([pr.Dirs[s] @ Jp + cross3(dX[None], pr.Dirs[s]) @ Jw,
+                               Jl_all[s] @ Jw])
         return Residuals(gap, point, Rs, ps, res, normal, C, A)
 
     def geometry(self, T: pin.SE3, qj: np.ndarray, st: Stance) -> Residuals:

@@ -27,20 +27,44 @@ at all along ``l``.
 
 Walking (wheels locked as feet)
 -------------------------------
-A stance leg has a **foothold** ``F`` (world pose of its leg-end frame while planted); the
-contact point is the leg-end origin ``p``, its gap ``p_z - h(p_x, p_y)``. The soft target of
-a carrying foot is its foothold: position along an orthonormal basis ``B`` of the tangent
-plane there, and orientation.
+A leg **with a wheel** (radius > 0) keeps touching with its disc: its contact point, normal
+and gap are those of rolling (the disc point ``c`` lowest along ``n``, gap
+``c_z - h(c_x, c_y)``), its wheel joint locked, so its frame is the carrier. Its soft
+target is rolling's with zero advance: the carrier-fixed material point ``m`` at the
+previous contact ``c_old`` stays put along an orthonormal tangent basis ``B`` there (two
+rows), and the carrier keeps its previous orientation ``R_F`` (three rows
+``w_rot * log3(R_F^T R)``). Why this and not the leg-end pose of the point foot: the locked
+disc touches only at ``c``, which is a rim point that moves on the disc when the carrier
+turns about its axle (the coaxial passive joint, or a slope); pinning the leg-end origin
+(a fixed rim point) while the gap is measured at ``c`` would make the tangential rows drag
+the rim across the ground, whereas a material point that does not slip lets a pitching
+leg roll on its rim, which is what a locked wheel does. The orientation rows (weighted by
+``w_rot``) keep the body determined (the compliant wrist would otherwise let the carrier
+turn freely about the contact) and make turning on the rim cost what it costs a foot. At
+the previous configuration both kinds of rows are zero, and the contact geometry is the
+same in both modes, so a mode switch with no command does not move the body.
+
+A leg **without a wheel** is a point foot: a stance leg has a **foothold** ``F`` (world
+pose of its leg-end frame while planted); the contact point is the leg-end origin ``p``,
+its gap ``p_z - h(p_x, p_y)``. The soft target of a carrying foot is its foothold:
+position along an orthonormal basis ``B`` of the tangent plane there (``m = 0``: the frame
+origin), and orientation.
+
+Footholds (``PlantState.footholds``, walking stance legs): the leg-end pose where it is
+planted. For a point foot its origin is snapped vertically onto the terrain (``z = h(x,
+y)``); for a wheel leg it is the leg-end pose itself, unsnapped (the rim touches, not the
+leg-end origin), and its contact point is ``PlantState.wheel_contacts`` as in rolling.
 
 Mode and stance changes (at the start of a step, at the previous configuration)
 --------------------------------------------------------------------------------
-rolling -> walking locks the wheels and plants every stance leg's current leg-end pose,
-snapped onto the terrain (``z = h(x, y)``), as its foothold; walking -> rolling unlocks the
-wheels, locks the passive joints where they are and drops the footholds (the joint locks are
-the plant's integration, :mod:`~hybrid_qp.sim.plant.plant`). In walking a leg
-leaving stance releases its foothold; a leg entering stance plants one at its current
-leg-end pose snapped onto the terrain (a foot above the ground stays lifted until it
-touches).
+rolling -> walking locks the wheels; a wheel leg keeps its contact point (the rim point of
+the rolling state) and plants its current leg-end pose as its foothold. walking -> rolling
+unlocks the wheels, locks the passive joints where they are and drops the footholds; a
+wheel leg again keeps its contact point (the joint locks are the plant's integration,
+:mod:`~hybrid_qp.sim.plant.plant`). In walking a leg leaving stance releases its foothold;
+a leg entering stance plants one at its current leg-end pose (a point foot's snapped onto
+the terrain; a wheel leg's contact is its current lowest disc point): a foot or disc above
+the ground stays lifted until it touches.
 """
 
 from __future__ import annotations
@@ -65,17 +89,23 @@ NORMAL_TOL = 1e-6  # wheel contact fixed point: normal change [-] at which it st
 
 @dataclass
 class Stance:
-    """The stance legs of one closure problem, stacked (``k`` legs, one contact kind).
+    """The stance legs of one closure problem, stacked (``k`` legs).
 
-    ``kind`` is ``"wheel"`` (frame = carrier, contact = disc point) or ``"foot"`` (frame =
-    leg-end, contact = its origin). Soft targets (``target``; none in ``Plant.settle``):
-    wheels: ``M`` (k, 3) carrier-fixed points at the previous contacts (carrier
-    coordinates), ``P`` (k, 3) those contacts, ``Dirs`` (k, 2, 3) rolling and lateral
-    directions there, ``adv`` (k, 2) rows ``(r dtheta (1 - slip), 0)`` [m]; feet: ``P`` (k, 3)
-    foothold positions, ``Dirs`` (k, 2, 3) tangent bases there, ``RF`` (k, 3, 3) foothold
-    orientations. ``anchor`` (settle only): body ``(x, y, yaw)`` to stay at, three extra
-    soft rows after the contact rows. ``dq_guess`` (n_joints,): warm-start increments of the
-    passive unknowns (their rates over the previous step times dt).
+    ``kind`` is the mode's contact kind: ``"wheel"`` (rolling: wheels free, no-slip rows
+    with a commanded advance) or ``"foot"`` (walking: wheels locked, tangential and
+    orientation rows, passive joints of carrying legs free). ``rim`` (k,) bool: the contact
+    is the disc point of the carrier frame (``fids`` = carrier, every rolling contact and a
+    walking leg with a wheel) rather than the origin of the leg-end frame (``fids`` =
+    leg-end, a walking leg without a wheel). Soft targets (``target``; none in
+    ``Plant.settle``): ``M`` (k, 3) frame-fixed points at the previous contacts (frame
+    coordinates; 0 for a point foot), ``P`` (k, 3) those contacts (a point foot: its
+    foothold position), ``Dirs`` (k, 2, 3) rolling: the rolling and lateral directions
+    there, walking: tangent bases there; rolling: ``adv`` (k, 2) rows ``(r dtheta (1 -
+    slip), 0)`` [m]; walking: ``RF`` (k, 3, 3) target rotations of the frames (carrier: its
+    previous rotation; point foot: the foothold's). ``anchor`` (settle only): body ``(x,
+    y, yaw)`` to stay at, three extra soft rows after the contact rows. ``dq_guess``
+    (n_joints,): warm-start increments of the passive unknowns (their rates over the
+    previous step times dt).
     """
 
     kind: str
@@ -84,6 +114,7 @@ class Stance:
     radii: np.ndarray
     passive: list[np.ndarray]
     iv: list[np.ndarray]
+    rim: np.ndarray
     target: bool = False
     M: np.ndarray | None = None
     P: np.ndarray | None = None
@@ -154,6 +185,10 @@ class Contacts:
         leg_passive: Per leg: indices of its passive joints in ``qj``.
         rolling_sign: Per leg ``s_i`` (module docstring): +1 when the physical rolling
             direction ``a x n`` of a positive wheel rate agrees with the leg-end x axis.
+        has_rim: (n_legs,) bool: the leg touches with its wheel's disc in walking too (it
+            has a wheel of radius > 0); otherwise it is a point foot there.
+        end_in_carrier: Per leg the constant pose of the leg-end frame in the carrier frame
+            (both ride on the same joint).
         n_est: (n_legs, 3) the last terrain normal found at each wheel contact: the warm
             start of the next fixed point (updated by every :meth:`disc_contacts`).
     """
@@ -170,6 +205,11 @@ class Contacts:
         self.radius = np.array([float(li.limb.end.radius) if li.wheel is not None else 0.0
                                 for li in self.legs])
         self.wheel_idx = np.array([-1 if li.wheel is None else li.wheel for li in self.legs])
+        self.has_rim = self.radius > 0.0
+        frames = model.model.frames
+        self.end_in_carrier: list[pin.SE3] = [
+            frames[li.carrier_frame].placement.actInv(frames[li.end_frame].placement)
+            for li in self.legs]
         self.rolling_sign: tuple[float, ...] = self._rolling_signs(model.q0)
         self._sign = np.array(self.rolling_sign)
         self.n_est = np.tile(E3, (len(self.legs), 1))
@@ -189,6 +229,9 @@ class Contacts:
     def stance(self, legs: list[int], mode: str, source: str) -> Stance:
         """The stance set of legs ``legs`` (indices) in ``mode``, without soft targets.
 
+        Rolling: every contact is a disc (``rim``); walking: the legs of :attr:`has_rim`
+        touch with their disc, the others with their leg-end origin.
+
         Raises:
             ConfigError: A leg without a wheel is in stance while rolling.
         """
@@ -198,14 +241,25 @@ class Contacts:
                     raise ConfigError(f"leg {self.leg_names[i]} has no wheel and cannot be "
                                       "in stance while rolling", source, "stance",
                                       self.leg_names[i])
-            fids = [self.legs[i].carrier_frame for i in legs]
+            rim = np.ones(len(legs), dtype=bool)
         else:
-            fids = [self.legs[i].end_frame for i in legs]
+            rim = self.has_rim[np.array(legs, dtype=int)]
+        fids = [self.legs[i].carrier_frame if rim[j] else self.legs[i].end_frame
+                for j, i in enumerate(legs)]
         passive = [self.leg_passive[i] for i in legs]
         return Stance(kind="wheel" if mode == "rolling" else "foot",
                       legs=np.array(legs, dtype=int), fids=fids,
                       radii=self.radius[np.array(legs, dtype=int)], passive=passive,
-                      iv=[self.kin.iv[p] for p in passive])
+                      iv=[self.kin.iv[p] for p in passive], rim=rim)
+
+    def end_poses(self, R: np.ndarray, p: np.ndarray, st: Stance) -> list[pin.SE3]:
+        """World leg-end poses of ``st``'s legs from the poses ``(R[j], p[j])`` of their
+        contact frames (carrier for a ``rim`` contact, else already the leg-end)."""
+        out = []
+        for j, i in enumerate(st.legs.tolist()):
+            F = pin.SE3(R[j].copy(), p[j].copy())
+            out.append(F * self.end_in_carrier[i] if st.rim[j] else F)
+        return out
 
     def snapped(self, R: np.ndarray, p: np.ndarray) -> list[pin.SE3]:
         """Poses ``(R[j], p[j])`` with their origins moved vertically onto the terrain."""
@@ -241,51 +295,56 @@ class Contacts:
         """Fill the soft targets of ``st`` from the previous state; returns the previous
         contact points (k, 3). Applies the mode/stance changes (module docstring).
 
-        The normals at the targets are ``state.normals`` (those of the closure that produced
+        A disc contact's previous point is ``state.wheel_contacts`` (kept across a mode
+        switch) when the leg has one, else the disc point at the previous configuration. The
+        normals at the targets are ``state.normals`` (those of the closure that produced
         ``state``) when it has them and no contact is new; otherwise they are evaluated.
         Rolling: they also extrapolate :attr:`n_est` linearly (``2 n - n.before``).
         """
         legs = st.legs.tolist()
         self.kin.forward(state.T_world_B, state.qj)
-        if mode == "walking":
-            keep = state.mode == "walking"
-            E = self.kin.frames([self.legs[i].end_frame for i in legs])
-            new = [j for j, i in enumerate(legs)
-                   if not (keep and state.stance[i] and state.footholds[i] is not None)]
-            planted = dict(zip(new, self.snapped(E[0][new], E[1][new])))
-            F = [planted[j] if j in planted else state.footholds[i] for j, i in enumerate(legs)]
-            st.P = np.array([x.translation for x in F])
-            st.RF = np.array([x.rotation for x in F])
-            if state.normals is not None and not new:
-                N = state.normals.at[st.legs]
-            else:
-                N = surface_normal(*self.terrain.gradient(st.P[:, 0], st.P[:, 1]))
-            st.Dirs = tangent_bases(N)
-        else:
-            Rc, pc = self.kin.frames(st.fids)
-            known = state.mode == "rolling"
-            P = np.empty((st.k, 3))
-            missing = []
-            for j, i in enumerate(legs):
-                c = state.wheel_contacts[i] if known else None
+        R, p = self.kin.frames(st.fids)
+        rim = st.rim
+        P = np.empty((st.k, 3))
+        missing = []  # disc contacts without a previous point
+        new = []      # point feet without a foothold
+        keep = state.mode == "walking"
+        for j, i in enumerate(legs):
+            if rim[j]:
+                c = state.wheel_contacts[i]
                 if c is None:
                     missing.append(j)
                 else:
                     P[j] = c
-            if missing:
-                c, _, _ = self.disc_contacts(pc[missing], Rc[missing, :, 2],
-                                             st.radii[missing], st.legs[missing])
-                P[missing] = c
-            if state.normals is not None and not missing:
-                N = state.normals.at[st.legs]
+            elif keep and state.stance[i] and state.footholds[i] is not None:
+                P[j] = state.footholds[i].translation
+            else:
+                new.append(j)
+        if missing:
+            c, _, _ = self.disc_contacts(p[missing], R[missing, :, 2], st.radii[missing],
+                                         st.legs[missing])
+            P[missing] = c
+        planted = dict(zip(new, self.snapped(R[new], p[new])))
+        for j in new:
+            P[j] = planted[j].translation
+        if state.normals is not None and not missing and not new:
+            N = state.normals.at[st.legs]
+            if mode == "rolling":
                 pred = 2.0 * N - state.normals.before[st.legs]
                 self.n_est[st.legs] = pred / np.linalg.norm(pred, axis=1)[:, None]
-            else:
-                N = surface_normal(*self.terrain.gradient(P[:, 0], P[:, 1]))
-            t = cross3(Rc[:, :, 2], N)
+        else:
+            N = surface_normal(*self.terrain.gradient(P[:, 0], P[:, 1]))
+        st.M = np.zeros((st.k, 3))
+        st.M[rim] = np.einsum("kji,kj->ki", R[rim], P[rim] - p[rim])
+        st.P = P
+        if mode == "walking":
+            st.RF = np.array([planted[j].rotation if j in planted
+                              else (R[j] if rim[j] else state.footholds[i].rotation)
+                              for j, i in enumerate(legs)])
+            st.Dirs = tangent_bases(N)
+        else:
+            t = cross3(R[:, :, 2], N)
             t *= (self._sign[st.legs] / np.linalg.norm(t, axis=1))[:, None]
-            st.P = P
-            st.M = np.einsum("kji,kj->ki", Rc, P - pc)
             st.Dirs = np.stack([t, cross3(N, t)], axis=1)
         st.target = True
         return st.P

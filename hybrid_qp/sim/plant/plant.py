@@ -22,7 +22,8 @@ Joints (by role, see :mod:`hybrid_qp.robot.description`):
   :data:`~hybrid_qp.tolerances.LIMIT_TOL` of a limit is not a violation.
 * ``wheel``: integrated like active joints in ``rolling`` (rate saturated at the wheel's
   velocity limit, position unbounded); locked (held) in ``walking``, where the locked
-  wheel is the foot.
+  wheel is the foot: it still touches with its disc (the contact point and gap of
+  rolling, :mod:`~hybrid_qp.sim.plant.contact`), so a mode switch does not move the body.
 * ``passive``: never commanded. Locked (held where they are) in ``rolling``; compliant in
   ``walking``: unknowns of the closure for the legs that carry the robot, held otherwise
   (a swing foot's spring back towards ``q0`` with time constant ``passive_relax``).
@@ -31,11 +32,13 @@ Joints (by role, see :mod:`hybrid_qp.robot.description`):
 Diagnostics of a step (:class:`~hybrid_qp.sim.plant.state.PlantStep`): rolling,
 ``contact_residual`` = max over carrying wheels of the norm of the two no-slip residuals at
 the solution [m] (the slip the kinematics forces, 0 when the steering is consistent);
-walking, the max over carrying feet of the tangential mismatch this step [m]. After the
-solve every walking stance foot is **re-planted** where it is (its foothold becomes its
-resolved leg-end pose, snapped onto the terrain): a slip is permanent, not elastic, and a
-lifted stance foot's foothold follows it. Lifted stance legs are named in ``lifted``, their
-largest gap in ``max_gap`` (not in ``contact_residual``).
+walking, the max over carrying feet of the tangential slip this step of the point at the
+previous contact (a locked wheel's rim point, a point foot's origin) [m]. After the solve
+every walking stance foot is **re-planted** where it is (its foothold becomes its resolved
+leg-end pose, a point foot's snapped onto the terrain; a wheel leg's contact point becomes
+its resolved disc point): a slip is permanent, not elastic, and a lifted stance foot's
+foothold follows it. Lifted stance legs are named in ``lifted``, their largest gap in
+``max_gap`` (not in ``contact_residual``).
 
 Warm start: the closure starts from the previous step's body twist (``PlantState.v_B``) and
 passive joint rates (``PlantState.qj_dot``): with smooth commands one Gauss-Newton step per
@@ -144,10 +147,10 @@ class Plant:
         """Place the robot on the terrain.
 
         The body height, roll and pitch are solved, starting from the guess, so that the
-        stance contacts touch (wheel discs in rolling, leg-end origins in walking); the
-        body's x, y and yaw are held at the guess's (three soft rows) and the joints are
-        kept. With more than three stance legs the support is chosen as in a step (a rigid
-        robot on uneven ground rests on three of them).
+        stance contacts touch (wheel discs, in both modes; leg-end origins of walking legs
+        without a wheel); the body's x, y and yaw are held at the guess's (three soft rows)
+        and the joints are kept. With more than three stance legs the support is chosen as
+        in a step (a rigid robot on uneven ground rests on three of them).
 
         Args:
             T_world_B_guess: Initial guess of the body pose.
@@ -156,7 +159,7 @@ class Plant:
             stance: Per leg in stance (default: all).
 
         Returns:
-            The state at ``t = 0`` (walking: footholds planted at the stance leg-ends).
+            The state at ``t = 0`` (walking: footholds planted at the stance leg-end poses).
 
         Raises:
             ConfigError: On malformed arguments.
@@ -228,10 +231,9 @@ class Plant:
             dtheta = (q_new - state.qj)[self.contacts.wheel_idx[st.legs]]
             st.adv = np.zeros((st.k, 2))
             st.adv[:, 0] = st.radii * dtheta * (1.0 - self._slip(st.k))
-        if state.mode == new_mode:
-            prev_support = {i for i in range(n) if state.support[i]}
-        else:
-            prev_support = set(legs)
+        # the legs that carried keep their soft rows and come first among the support
+        # triples, across a mode switch too (a disc touches with the same point in both modes)
+        prev_support = {i for i in range(n) if state.support[i]}
         T_guess = state.T_world_B
         if state.mode == new_mode:  # warm start: constant velocities
             if np.any(state.v_B):
@@ -312,9 +314,10 @@ class Plant:
                stance: tuple[bool, ...], sol: ClosureSolution | None, st: Stance,
                v_B: np.ndarray | None = None, qj_dot: np.ndarray | None = None,
                normals: ContactNormals | None = None) -> PlantState:
-        """Assemble a state. Walking: every stance leg's foothold = its leg-end pose snapped
-        onto the terrain (re-planted); rolling: the disc contact points. ``sol`` (None when
-        the closure was not accepted) provides the contact geometry and the support."""
+        """Assemble a state. Walking: every stance leg's foothold = its leg-end pose
+        (re-planted; a point foot's snapped onto the terrain) and, for a leg with a wheel,
+        its disc contact point; rolling: the disc contact points. ``sol`` (None when the
+        closure was not accepted) provides the contact geometry and the support."""
         n = self.n_legs
         fh: list[pin.SE3 | None] = [None] * n
         wc: list[np.ndarray | None] = [None] * n
@@ -328,8 +331,13 @@ class Plant:
                 ev, carrying = sol.ev, list(sol.carrying)
             sup = {int(st.legs[j]) for j in carrying}
             if mode == "walking":
-                for j, i in enumerate(st.legs):  # snapped: h(p_x, p_y) = p_z - gap
-                    fh[int(i)] = pin.SE3(ev.R[j].copy(), ev.p[j] - float(ev.gap[j]) * E3)
+                ends = self.contacts.end_poses(ev.R, ev.p, st)
+                for j, i in enumerate(st.legs):
+                    if st.rim[j]:  # the leg-end pose itself; the disc point is the contact
+                        fh[int(i)] = ends[j]
+                        wc[int(i)] = ev.point[j].copy()
+                    else:  # a point foot, snapped: h(p_x, p_y) = p_z - gap
+                        fh[int(i)] = pin.SE3(ev.R[j].copy(), ev.p[j] - float(ev.gap[j]) * E3)
             else:
                 for j, i in enumerate(st.legs):
                     wc[int(i)] = ev.point[j].copy()

@@ -57,9 +57,12 @@ class PlantState:
         stance: Per leg (``model.legs`` order): the leg is in stance (its wheel on the
             ground in rolling, its foot planted in walking), as commanded by the gait.
         footholds: Per leg: world pose of the leg-end frame while planted (walking stance
-            legs), else ``None``.
-        wheel_contacts: Per leg: (3,) world contact point of the wheel disc (rolling stance
-            legs; for a lifted wheel its point nearest the terrain), else ``None``.
+            legs), else ``None``: for a leg with a wheel the leg-end pose itself (its locked
+            disc touches at ``wheel_contacts``), for a point foot that pose with its origin
+            snapped vertically onto the terrain.
+        wheel_contacts: Per leg: (3,) world contact point of the wheel disc (stance legs
+            with a wheel, in both modes; for a lifted wheel its point nearest the terrain),
+            else ``None``.
         support: Per leg: the leg actually carries the robot (a stance leg that is not
             lifted).
         v_B: (6,) body twist over the last step, LOCAL ``(v, w)`` in B [m/s, rad/s]:
