@@ -477,6 +477,45 @@ def test_walking_passive_joints_stop_at_their_limits(silo4_model):
 
 
 @pytest.mark.parametrize("feet", FEET)
+def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
+    """Pitching the body over three planted feet with the coaxial wrist joints (``sole``) at
+    their upper limit: leg2's carrier turns with the leg about its axle by -0.03 rad, and
+    its locked disc rolls on the rim (contact moved by ``r * angle``, the rim point that
+    touched does not slip, no penetration). Point feet: the leg-end origin stays put, and
+    the disc it belongs to is in the ground."""
+    m = walking_model(request, feet)
+    plant = Plant(m, FlatTerrain())
+    q = m.q0.copy()
+    sole = [m.joint_names.index(f"{li.limb.name}/sole") for li in m.legs]
+    q[sole] = m.upper[sole]
+    s0 = s = plant.settle(pin.SE3.Identity(), q, "walking", stance=(True, True, True, False))
+    twist = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0])
+    for _ in range(10):
+        res = plant.step(s, consistent_rates(m, s, twist), DT)
+        s = res.state
+        assert res.converged and res.contact_residual < 5e-5 and res.height_error <= 1e-9
+    C0 = m.frame_pose(m.legs[1].carrier_frame, s0.qj, s0.T_world_B)
+    C1 = m.frame_pose(m.legs[1].carrier_frame, s.qj, s.T_world_B)
+    angle = float(pin.log3(C0.rotation.T @ C1.rotation)[2])  # about the axle
+    assert angle == pytest.approx(-0.03, abs=2e-3)
+    assert s.qj[sole[1]] == m.upper[sole[1]]
+    if feet == "rim":
+        c0, c1 = s0.wheel_contacts[1], s.wheel_contacts[1]
+        moved = float(np.linalg.norm(c1 - c0))
+        assert moved == pytest.approx(R_WHEEL * abs(angle), abs=2e-4)
+        m0 = C0.rotation.T @ (c0 - C0.translation)  # the rim point that touched
+        assert np.linalg.norm((C1.rotation @ m0 + C1.translation - c0)[:2]) < 2e-4
+        assert min(rim_gap(m, plant.terrain, i, s.qj, s.T_world_B) for i in range(3)) > -1e-9
+    else:
+        E0 = m.frame_pose(m.legs[1].end_frame, s0.qj, s0.T_world_B).translation
+        E1 = m.frame_pose(m.legs[1].end_frame, s.qj, s.T_world_B).translation
+        assert np.linalg.norm(E1 - E0) < 2e-4
+        # same kinematics as SILO4: the touching leg-end origin is r (1 - cos 0.52) = 8 mm up
+        # the rim, so SILO4's disc of radius R_WHEEL is 7 mm in the ground
+        assert rim_gap(m, plant.terrain, 1, s.qj, s.T_world_B, R_WHEEL) < -5e-3
+
+
+@pytest.mark.parametrize("feet", FEET)
 def test_walking_inconsistent_rates_slip_but_stay_on_terrain(request, feet):
     m = walking_model(request, feet)
     terrain = bumps()

@@ -8,8 +8,9 @@ upward normal ``n = unit(-dh/dx, -dh/dy, 1)`` there,
     c = o - r * unit(n - (n.a) a),      n = n(c_x, c_y)
 
 (the plant's :func:`~hybrid_qp.sim.plant.contact.disc_fixed_point`, here started from ``e_z`` on
-every call, so it does not touch the plant's own warm starts). For a leg without a wheel
-the point is the leg-end origin. The clearance is ``c_z - h(c_x, c_y)`` [m]: positive
+every call, so it does not touch the plant's own warm starts): the point the plant's wheel
+contacts touch with in both modes (a locked wheel too). For a leg without a wheel the point
+is the leg-end origin, a point foot's contact. The clearance is ``c_z - h(c_x, c_y)`` [m]: positive
 above the terrain, negative inside it (penetration); ``terrain_z`` is ``h(c_x, c_y)`` [m].
 Points are in the world frame W; per-leg arrays follow ``model.legs``.
 """
