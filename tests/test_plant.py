@@ -96,23 +96,36 @@ def walking_gap(model: KinematicsModel, terrain: Any, leg: int, qj: np.ndarray,
         else foot_gap(model, terrain, leg, qj, T)
 
 
-@pytest.fixture(scope="module")
-def point_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
-    """SILO4 with point feet: the same kinematics, but leg ends of radius 0, so that a walking
-    leg touches with its leg-end origin (the plant's contact model before the locked wheel
-    touched with its rim)."""
-    d = silo4_model.description
+def _with_point_feet(model: KinematicsModel, legs: tuple[str, ...]) -> KinematicsModel:
+    """``model`` with the leg ends of ``legs`` of radius 0 (same kinematics): in walking they
+    touch with their leg-end origin, a point foot."""
+    d = model.description
     limbs = tuple(dataclasses.replace(lb, end=dataclasses.replace(lb.end, kind="foot",
                                                                    radius=0.0))
-                  if lb.kind == "leg" else lb for lb in d.limbs)
+                  if lb.name in legs else lb for lb in d.limbs)
     return KinematicsModel(dataclasses.replace(d, limbs=limbs))
 
 
-FEET = ("rim", "point")  # walking contact models: SILO4's locked wheels, point feet
+@pytest.fixture(scope="module")
+def point_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
+    """SILO4 with point feet: the plant's contact model before the locked wheel touched with
+    its rim."""
+    return _with_point_feet(silo4_model, ("leg1", "leg2", "leg3", "leg4"))
+
+
+@pytest.fixture(scope="module")
+def mixed_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
+    """SILO4 with point feet on leg2 and leg4, wheels on leg1 and leg3."""
+    return _with_point_feet(silo4_model, ("leg2", "leg4"))
+
+
+# walking contact models: SILO4's locked wheels, point feet, both
+FEET = ("rim", "point", "mixed")
 
 
 def walking_model(request: Any, feet: str) -> KinematicsModel:
-    return request.getfixturevalue("silo4_model" if feet == "rim" else "point_foot_model")
+    return request.getfixturevalue({"rim": "silo4_model", "point": "point_foot_model",
+                                    "mixed": "mixed_foot_model"}[feet])
 
 
 def consistent_rates(model: KinematicsModel, state: PlantState, v_B: np.ndarray) -> np.ndarray:
@@ -174,20 +187,18 @@ def test_settle_walking_plants_footholds_on_terrain(request, feet):
         E = m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B)
         np.testing.assert_allclose(F.translation, E.translation, atol=1e-9)
         np.testing.assert_allclose(F.rotation, E.rotation, atol=1e-12)
-        if feet == "point":  # the leg-end origin is on the terrain
+        if m.legs[i].limb.end.radius == 0.0:  # a point foot: its origin is on the terrain
             assert F.translation[2] == pytest.approx(terrain.height(*F.translation[:2]),
                                                      abs=1e-12)
             assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
+            assert s.wheel_contacts[i] is None
         else:  # the locked wheel's rim touches, at its contact point
             assert abs(rim_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
             c = s.wheel_contacts[i]
             assert c[2] == pytest.approx(terrain.height(c[0], c[1]), abs=1e-9)
             hub = m.frame_pose(m.legs[i].carrier_frame, s.qj, s.T_world_B).translation
             assert np.linalg.norm(c - hub) == pytest.approx(R_WHEEL, abs=1e-12)
-    if feet == "point":
-        assert all(c is None for c in s.wheel_contacts)
-    else:
-        assert s.wheel_contacts[2] is None
+    assert s.wheel_contacts[2] is None
 
 
 # ---------------------------------------------------------------------------------------
@@ -476,7 +487,7 @@ def test_walking_passive_joints_stop_at_their_limits(silo4_model):
     assert max(residuals[:30]) < 1e-5 < 1e-4 < residuals[-1]  # consistent until clamped
 
 
-@pytest.mark.parametrize("feet", FEET)
+@pytest.mark.parametrize("feet", ["rim", "point"])
 def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
     """Pitching the body over three planted feet with the coaxial wrist joints (``sole``) at
     their upper limit: leg2's carrier turns with the leg about its axle by -0.03 rad, and
@@ -862,7 +873,7 @@ def test_failed_closure_never_lets_nan_in(silo4_model):
 # closure Jacobians vs finite differences
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("mode, feet", [("rolling", "rim"), ("walking", "rim"),
-                                        ("walking", "point")])
+                                        ("walking", "point"), ("walking", "mixed")])
 def test_closure_jacobians_match_finite_differences(request, mode, feet):
     m = walking_model(request, feet)
     terrain = bumps()
