@@ -8,6 +8,7 @@ consistent walking rates, and finite differences of the closure residuals.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -87,6 +88,46 @@ def foot_gap(model: KinematicsModel, terrain: Any, leg: int, qj: np.ndarray,
     return float(p[2] - terrain.height(p[0], p[1]))
 
 
+def walking_gap(model: KinematicsModel, terrain: Any, leg: int, qj: np.ndarray,
+                T: pin.SE3) -> float:
+    """The gap of a walking leg: its locked wheel's rim (radius > 0), else its leg-end."""
+    r = float(model.legs[leg].limb.end.radius)
+    return rim_gap(model, terrain, leg, qj, T, r) if r > 0.0 \
+        else foot_gap(model, terrain, leg, qj, T)
+
+
+def _with_point_feet(model: KinematicsModel, legs: tuple[str, ...]) -> KinematicsModel:
+    """``model`` with the leg ends of ``legs`` of radius 0 (same kinematics): in walking they
+    touch with their leg-end origin, a point foot."""
+    d = model.description
+    limbs = tuple(dataclasses.replace(lb, end=dataclasses.replace(lb.end, kind="foot",
+                                                                   radius=0.0))
+                  if lb.name in legs else lb for lb in d.limbs)
+    return KinematicsModel(dataclasses.replace(d, limbs=limbs))
+
+
+@pytest.fixture(scope="module")
+def point_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
+    """SILO4 with point feet: the plant's contact model before the locked wheel touched with
+    its rim."""
+    return _with_point_feet(silo4_model, ("leg1", "leg2", "leg3", "leg4"))
+
+
+@pytest.fixture(scope="module")
+def mixed_foot_model(silo4_model: KinematicsModel) -> KinematicsModel:
+    """SILO4 with point feet on leg2 and leg4, wheels on leg1 and leg3."""
+    return _with_point_feet(silo4_model, ("leg2", "leg4"))
+
+
+# walking contact models: SILO4's locked wheels, point feet, both
+FEET = ("rim", "point", "mixed")
+
+
+def walking_model(request: Any, feet: str) -> KinematicsModel:
+    return request.getfixturevalue({"rim": "silo4_model", "point": "point_foot_model",
+                                    "mixed": "mixed_foot_model"}[feet])
+
+
 def consistent_rates(model: KinematicsModel, state: PlantState, v_B: np.ndarray) -> np.ndarray:
     """Active joint rates that keep every stance foot fixed (u_ei' = 0) under body twist v_B.
 
@@ -134,20 +175,30 @@ def test_settle_flat_rolling_puts_all_wheels_down(silo4_model):
     assert plant.rolling_sign == (1.0, 1.0, 1.0, 1.0)  # SILO4: a x n agrees with x_E
 
 
-def test_settle_walking_plants_footholds_on_terrain(silo4_model):
-    m = silo4_model
+@pytest.mark.parametrize("feet", FEET)
+def test_settle_walking_plants_footholds_on_terrain(request, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, False, True))
     assert s.stance == (True, True, False, True) and s.footholds[2] is None
     for i in (0, 1, 3):
         F = s.footholds[i]
-        assert F.translation[2] == pytest.approx(terrain.height(*F.translation[:2]), abs=1e-12)
-        assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
         E = m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B)
         np.testing.assert_allclose(F.translation, E.translation, atol=1e-9)
         np.testing.assert_allclose(F.rotation, E.rotation, atol=1e-12)
-    assert all(c is None for c in s.wheel_contacts)
+        if m.legs[i].limb.end.radius == 0.0:  # a point foot: its origin is on the terrain
+            assert F.translation[2] == pytest.approx(terrain.height(*F.translation[:2]),
+                                                     abs=1e-12)
+            assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
+            assert s.wheel_contacts[i] is None
+        else:  # the locked wheel's rim touches, at its contact point
+            assert abs(rim_gap(m, terrain, i, s.qj, s.T_world_B)) < 1e-9
+            c = s.wheel_contacts[i]
+            assert c[2] == pytest.approx(terrain.height(c[0], c[1]), abs=1e-9)
+            hub = m.frame_pose(m.legs[i].carrier_frame, s.qj, s.T_world_B).translation
+            assert np.linalg.norm(c - hub) == pytest.approx(R_WHEEL, abs=1e-12)
+    assert s.wheel_contacts[2] is None
 
 
 # ---------------------------------------------------------------------------------------
@@ -185,9 +236,10 @@ def test_rolling_random_commands_keep_wheels_on_terrain(silo4_model, terrain_nam
         assert sum(s.support) >= 3  # unequal legs or bumps: a rigid robot rocks onto 3
 
 
+@pytest.mark.parametrize("feet", FEET)
 @pytest.mark.parametrize("terrain_name", ["flat", "bumps"])
-def test_walking_random_commands_keep_feet_on_terrain(silo4_model, terrain_name):
-    m = silo4_model
+def test_walking_random_commands_keep_feet_on_terrain(request, terrain_name, feet):
+    m = walking_model(request, feet)
     terrain = TERRAINS[terrain_name]()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, True, False))
@@ -210,7 +262,7 @@ def test_walking_random_commands_keep_feet_on_terrain(silo4_model, terrain_name)
             if not stance[i]:
                 assert s.footholds[i] is None
                 continue
-            gap = foot_gap(m, terrain, i, s.qj, s.T_world_B)
+            gap = walking_gap(m, terrain, i, s.qj, s.T_world_B)
             assert gap >= -1e-6
             if s.support[i]:
                 assert abs(gap) <= 1e-6
@@ -435,8 +487,48 @@ def test_walking_passive_joints_stop_at_their_limits(silo4_model):
     assert max(residuals[:30]) < 1e-5 < 1e-4 < residuals[-1]  # consistent until clamped
 
 
-def test_walking_inconsistent_rates_slip_but_stay_on_terrain(silo4_model):
-    m = silo4_model
+@pytest.mark.parametrize("feet", ["rim", "point"])
+def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
+    """Pitching the body over three planted feet with the coaxial wrist joints (``sole``) at
+    their upper limit: leg2's carrier turns with the leg about its axle by -0.03 rad, and
+    its locked disc rolls on the rim (contact moved by ``r * angle``, the rim point that
+    touched does not slip, no penetration). Point feet: the leg-end origin stays put, and
+    the disc it belongs to is in the ground."""
+    m = walking_model(request, feet)
+    plant = Plant(m, FlatTerrain())
+    q = m.q0.copy()
+    sole = [m.joint_names.index(f"{li.limb.name}/sole") for li in m.legs]
+    q[sole] = m.upper[sole]
+    s0 = s = plant.settle(pin.SE3.Identity(), q, "walking", stance=(True, True, True, False))
+    twist = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0])
+    for _ in range(10):
+        res = plant.step(s, consistent_rates(m, s, twist), DT)
+        s = res.state
+        assert res.converged and res.contact_residual < 5e-5 and res.height_error <= 1e-9
+    C0 = m.frame_pose(m.legs[1].carrier_frame, s0.qj, s0.T_world_B)
+    C1 = m.frame_pose(m.legs[1].carrier_frame, s.qj, s.T_world_B)
+    angle = float(pin.log3(C0.rotation.T @ C1.rotation)[2])  # about the axle
+    assert angle == pytest.approx(-0.03, abs=2e-3)
+    assert s.qj[sole[1]] == m.upper[sole[1]]
+    if feet == "rim":
+        c0, c1 = s0.wheel_contacts[1], s.wheel_contacts[1]
+        moved = float(np.linalg.norm(c1 - c0))
+        assert moved == pytest.approx(R_WHEEL * abs(angle), abs=2e-4)
+        m0 = C0.rotation.T @ (c0 - C0.translation)  # the rim point that touched
+        assert np.linalg.norm((C1.rotation @ m0 + C1.translation - c0)[:2]) < 2e-4
+        assert min(rim_gap(m, plant.terrain, i, s.qj, s.T_world_B) for i in range(3)) > -1e-9
+    else:
+        E0 = m.frame_pose(m.legs[1].end_frame, s0.qj, s0.T_world_B).translation
+        E1 = m.frame_pose(m.legs[1].end_frame, s.qj, s.T_world_B).translation
+        assert np.linalg.norm(E1 - E0) < 2e-4
+        # same kinematics as SILO4: the touching leg-end origin is r (1 - cos 0.52) = 8 mm up
+        # the rim, so SILO4's disc of radius R_WHEEL is 7 mm in the ground
+        assert rim_gap(m, plant.terrain, 1, s.qj, s.T_world_B, R_WHEEL) < -5e-3
+
+
+@pytest.mark.parametrize("feet", FEET)
+def test_walking_inconsistent_rates_slip_but_stay_on_terrain(request, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, True, False))
@@ -451,7 +543,7 @@ def test_walking_inconsistent_rates_slip_but_stay_on_terrain(silo4_model):
         residuals.append(res.contact_residual)
         assert res.converged and res.height_error <= 1e-6
         for i in range(3):
-            assert abs(foot_gap(m, terrain, i, s.qj, s.T_world_B)) <= 1e-6
+            assert abs(walking_gap(m, terrain, i, s.qj, s.T_world_B)) <= 1e-6
     assert min(residuals) > 1e-7 and max(residuals) > 1e-5
 
 
@@ -618,14 +710,16 @@ def test_mode_and_stance_changes(silo4_model):
     s = plant.settle(rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.2]), m.q0, "rolling")
     wheels = [li.wheel for li in m.legs]
     passive = np.array(m.roles) == "passive"
-    # rolling -> walking: footholds at the leg-end frames, wheels locked
+    # rolling -> walking: footholds at the leg-end frames, wheels locked, the discs still
+    # touching at the same points
     res = plant.step(s, forward_rates(m, 3.0), DT, mode="walking")
     w = res.state
-    assert w.mode == "walking" and all(c is None for c in w.wheel_contacts)
+    assert w.mode == "walking"
     np.testing.assert_array_equal(w.qj[wheels], s.qj[wheels])
     for i in range(4):
         E = m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B)
         np.testing.assert_allclose(w.footholds[i].homogeneous, E.homogeneous, atol=1e-9)
+        np.testing.assert_allclose(w.wheel_contacts[i], s.wheel_contacts[i], atol=1e-9)
     np.testing.assert_allclose(w.T_world_B.homogeneous, s.T_world_B.homogeneous, atol=1e-9)
     # four feet: shift the body 2 cm towards leg3 (left back), into the triangle of legs
     # 1, 3, 4, with consistent rates (as a crawl gait does before lifting leg2)
@@ -646,19 +740,22 @@ def test_mode_and_stance_changes(silo4_model):
         res = plant.step(w, qd, DT, stance=(True, False, True, True))
         w = res.state
         assert res.converged and res.contact_residual < 1e-9
-    assert w.footholds[1] is None and w.stance == (True, False, True, True)
+    assert w.footholds[1] is None and w.wheel_contacts[1] is None
+    assert w.stance == (True, False, True, True)
     assert w.qj[hip2] == pytest.approx(s.qj[hip2] + 0.05, abs=0.02)
     E2 = m.frame_pose(m.legs[1].end_frame, w.qj, w.T_world_B)
     assert E2.translation[2] > 0.01
-    # entering stance: planted at the current leg-end pose snapped onto the terrain; that
-    # foot is above the ground, so it stays lifted while the others carry
+    # entering stance: planted at the current leg-end pose, its contact the lowest point of
+    # its disc; that wheel is above the ground, so it stays lifted while the others carry
     res = plant.step(w, np.zeros(m.n_joints), DT, stance=(True,) * 4)
     np.testing.assert_allclose(res.state.T_world_B.homogeneous, w.T_world_B.homogeneous,
                                atol=1e-12)
     F = res.state.footholds[1]
-    np.testing.assert_allclose(F.translation[:2], E2.translation[:2], atol=1e-9)
-    assert F.translation[2] == 0.0 and np.allclose(F.rotation, E2.rotation, atol=1e-9)
-    assert res.lifted == ("leg2",) and res.max_gap == pytest.approx(E2.translation[2], abs=1e-6)
+    np.testing.assert_allclose(F.homogeneous, E2.homogeneous, atol=1e-9)
+    gap2 = rim_gap(m, plant.terrain, 1, w.qj, w.T_world_B)
+    assert 0.01 < gap2 <= E2.translation[2] + 1e-12
+    assert res.state.wheel_contacts[1][2] == pytest.approx(gap2, abs=1e-9)
+    assert res.lifted == ("leg2",) and res.max_gap == pytest.approx(gap2, abs=1e-9)
     # lower it back: it touches again and carries
     w = res.state
     for _ in range(10):
@@ -672,6 +769,59 @@ def test_mode_and_stance_changes(silo4_model):
     assert all(F is None for F in r.footholds) and all(c is not None for c in r.wheel_contacts)
     np.testing.assert_array_equal(r.qj[passive], w.qj[passive])
     assert res.converged and res.height_error <= 1e-6
+
+
+def _wound(model: KinematicsModel) -> np.ndarray:
+    """q0 with every wrist turned (the coaxial ``sole`` joint rolls the leg-end origin 0.25
+    rad up the rim: it sits r (1 - cos 0.25) = 1.9 mm above the disc's lowest point)."""
+    q = model.q0.copy()
+    for li in model.legs:
+        for name, v in (("ankle", 0.25), ("heel", -0.15), ("sole", 0.25)):
+            q[model.joint_names.index(f"{li.limb.name}/{name}")] = v
+    return q
+
+
+def _moved(a: PlantState, b: PlantState) -> tuple[float, float]:
+    """Body translation [m] and rotation [rad] from state ``a`` to state ``b``."""
+    return (float(np.linalg.norm(b.T_world_B.translation - a.T_world_B.translation)),
+            float(np.linalg.norm(pin.log3(a.T_world_B.rotation.T @ b.T_world_B.rotation))))
+
+
+@pytest.mark.parametrize("terrain_name", ["flat", "bumps"])
+def test_mode_switch_does_not_move_the_body(silo4_model, point_foot_model, terrain_name):
+    """Issue 10: a mode switch with no joint command moves the body < 0.5 mm, both ways.
+
+    The locked wheel keeps touching with its rim (the rolling contact). The point-foot model
+    (the leg-end origin touches in walking, as the plant had it before) moves the same
+    states by more than 0.5 mm (1.3 mm on flat ground, 1.8-1.9 mm and 0.12 deg on the
+    bumps): with the wrists turned the leg-end origin is not the disc's lowest point."""
+    m = silo4_model
+    terrain = TERRAINS[terrain_name]()
+    plant, point = Plant(m, terrain), Plant(point_foot_model, terrain)
+    zero = np.zeros(m.n_joints)
+    guess = rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.3])
+    s = plant.settle(guess, _wound(m), "rolling")
+    for _ in range(5):
+        s = plant.step(s, forward_rates(m, 2.0), DT).state
+    # rolling -> walking
+    res = plant.step(s, zero, DT, mode="walking")
+    d, a = _moved(s, res.state)
+    assert res.converged and res.state.mode == "walking" and res.height_error <= 1e-9
+    assert d < 0.5e-3 and a < 1e-5
+    assert d < 1e-9 and a < 1e-9  # the previous configuration already closes the contacts
+    assert _moved(s, point.step(s, zero, DT, mode="walking").state)[0] > 1e-3
+    w = res.state
+    for _ in range(3):
+        w = plant.step(w, zero, DT).state
+    # walking -> rolling
+    res = plant.step(w, zero, DT, mode="rolling")
+    d, a = _moved(w, res.state)
+    assert res.converged and res.state.mode == "rolling" and res.height_error <= 1e-9
+    assert d < 0.5e-3 and a < 1e-5
+    assert d < 1e-9 and a < 1e-9
+    # the old geometry: the point feet of a walking state on the ground, then the discs
+    wp = point.settle(guess, _wound(m), "walking")
+    assert _moved(wp, plant.step(wp, zero, DT, mode="rolling").state)[0] > 1e-3
 
 
 class _HoleTerrain:
@@ -722,9 +872,10 @@ def test_failed_closure_never_lets_nan_in(silo4_model):
 # ---------------------------------------------------------------------------------------
 # closure Jacobians vs finite differences
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("mode", ["rolling", "walking"])
-def test_closure_jacobians_match_finite_differences(silo4_model, mode):
-    m = silo4_model
+@pytest.mark.parametrize("mode, feet", [("rolling", "rim"), ("walking", "rim"),
+                                        ("walking", "point"), ("walking", "mixed")])
+def test_closure_jacobians_match_finite_differences(request, mode, feet):
+    m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
     rng = np.random.default_rng(2)
