@@ -144,7 +144,7 @@ def test_default_out_and_scenario_duration(tmp_path: Path) -> None:
     p.write_text('scenarios = ["short_bump"]\nformulations = ["paper_pinv"]\n')
     cfg = load_bench(p)
     assert cfg.name == "b" and cfg.out == tmp_path.resolve() / "results" / "b"
-    assert cfg.duration is None and cfg.runs()[0].planned_duration == 20.0
+    assert cfg.duration is None and cfg.runs()[0].planned_duration == 30.0
     assert cfg.section == "b" and cfg.results_md is None
 
 

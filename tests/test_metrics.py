@@ -9,6 +9,7 @@ of four 0.875 s swings; the other columns are set by simple rules.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -50,6 +51,7 @@ from hybrid_qp.metrics import (
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model
 from hybrid_qp.rundir import RunData, load_run
 from hybrid_qp.sim.runner import run as run_simulation
+from hybrid_qp.sim.scenario import load_scenario
 from hybrid_qp.tolerances import LOGGED_LIMIT_TOL, RATE_TOL
 
 DURATION, DT = 20.0, 0.01
@@ -399,11 +401,14 @@ def test_rate_saturation_metrics(tmp_path: Path, metrics: dict) -> None:
 
 
 def test_qp_holds_the_rate_limits_that_pinv_exceeds(tmp_path: Path) -> None:
-    """short_bump, first 8 s (the pinv law first exceeds 90 deg/s at 7.89 s, in walking)."""
+    """short_bump, first 8 s, with swings planned for a foot speed (1.5 m/s) the 90 deg/s
+    joints cannot give: the pinv law exceeds the limits in the first swing, the QP holds
+    them (with its default foot speed neither exceeds them: tests/test_runner.py)."""
+    sc = load_scenario("short_bump")
+    fast = dataclasses.replace(sc, gait=dataclasses.replace(sc.gait, foot_speed=1.5))
     m = {}
     for f in ("paper_pinv", "qp_qpsolvers_daqp"):
-        out = run_simulation("short_bump", f, tmp_path / f, duration=8.0,
-                             progress=False).out_dir
+        out = run_simulation(fast, f, tmp_path / f, duration=8.0, progress=False).out_dir
         m[f] = compute_metrics(load_run(out))
     assert m["qp_qpsolvers_daqp"]["rate_violation_steps"] == 0
     assert m["qp_qpsolvers_daqp"]["rate_worst_ratio"] == pytest.approx(1.0, abs=RATE_TOL)

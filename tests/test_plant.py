@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import fsolve, minimize_scalar
 
 from hybrid_qp.exceptions import ConfigError
@@ -128,6 +130,17 @@ def walking_model(request: Any, feet: str) -> KinematicsModel:
                                     "mixed": "mixed_foot_model"}[feet])
 
 
+def lifted(model: KinematicsModel, q: np.ndarray, leg: int, dz: float = 0.05) -> np.ndarray:
+    """``q`` with leg ``leg``'s end raised by about ``dz`` [m] (its hip turned; leg-end z is
+    up at q0), so that a leg out of stance is off the ground and does not touch down."""
+    q = q.copy()
+    name = model.legs[leg].limb.name
+    hip = model.joint_names.index(f"{name}/hip")
+    J = np.asarray(model.end_jacobian(name, q))
+    q[hip] += dz / float(J[2, 6 + hip])
+    return q
+
+
 def consistent_rates(model: KinematicsModel, state: PlantState, v_B: np.ndarray) -> np.ndarray:
     """Active joint rates that keep every stance foot fixed (u_ei' = 0) under body twist v_B.
 
@@ -221,16 +234,17 @@ def test_rolling_random_commands_keep_wheels_on_terrain(silo4_model, terrain_nam
         res = plant.step(s, qd, DT)
         s = res.state
         assert res.converged and res.limit_violations == 0
-        assert res.height_error <= 1e-6
+        # a carrying wheel is on the ground within carry_tol (three of them exactly)
+        assert res.height_error <= plant.options.carry_tol
         assert np.isfinite(s.qj).all() and np.isfinite(s.T_world_B.homogeneous).all()
         np.testing.assert_array_equal(s.qj[passive], q_passive)  # locked while rolling
         for i in range(4):
             gap = rim_gap(m, terrain, i, s.qj, s.T_world_B)
             assert gap >= -1e-6  # no wheel penetrates
             if s.support[i]:
-                assert abs(gap) <= 1e-6
+                assert abs(gap) <= plant.options.carry_tol + 1e-9
                 assert s.wheel_contacts[i][2] == pytest.approx(
-                    terrain.height(*s.wheel_contacts[i][:2]), abs=1e-6)
+                    terrain.height(*s.wheel_contacts[i][:2]), abs=plant.options.carry_tol)
             else:
                 assert gap > 1e-6 and m.legs[i].limb.name in res.lifted
         assert sum(s.support) >= 3  # unequal legs or bumps: a rigid robot rocks onto 3
@@ -255,20 +269,25 @@ def test_walking_random_commands_keep_feet_on_terrain(request, terrain_name, fee
         res = plant.step(s, qd, DT, stance=stance)
         s = res.state
         assert res.converged
-        assert res.height_error <= 1e-6
+        assert res.height_error <= plant.options.carry_tol
         assert np.isfinite(s.qj).all() and np.isfinite(s.T_world_B.homogeneous).all()
         assert np.all(s.qj[passive] >= lo - 1e-12) and np.all(s.qj[passive] <= hi + 1e-12)
         for i in range(4):
-            if not stance[i]:
-                assert s.footholds[i] is None
-                continue
             gap = walking_gap(m, terrain, i, s.qj, s.T_world_B)
-            assert gap >= -1e-6
+            assert gap >= -1e-6  # no leg end penetrates, in stance or not
+            if not stance[i]:
+                # a free foot is in the air, or the step pushed it down: it touched down
+                # (blocked at the terrain, now in stance)
+                touched = m.legs[i].limb.name in res.touched_down
+                assert (s.footholds[i] is not None) == touched == s.stance[i]
+                if not touched:
+                    continue
             if s.support[i]:
-                assert abs(gap) <= 1e-6
+                assert abs(gap) <= plant.options.carry_tol + 1e-9
                 np.testing.assert_allclose(
                     s.footholds[i].translation,
-                    m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B).translation, atol=1e-6)
+                    m.frame_pose(m.legs[i].end_frame, s.qj, s.T_world_B).translation,
+                    atol=plant.options.carry_tol)
 
 
 # ---------------------------------------------------------------------------------------
@@ -417,7 +436,8 @@ def test_swing_foot_passive_joints_spring_back_to_neutral(silo4_model):
     q = m.q0.copy()
     idx = [k for k in m.legs[1].joints if m.roles[k] == "passive"]
     q[idx] = [0.3, -0.2, 0.25]
-    s = plant.settle(rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.0]), q, "walking")
+    s = plant.settle(rpy_pose([0.0, 0.0, 0.3], [0.0, 0.0, 0.0]), lifted(m, q, 1), "walking",
+                     stance=(True, False, True, True))
     w = s
     for _ in range(50):  # 0.5 s = 5 time constants with leg2 in the air
         w = plant.step(w, np.zeros(m.n_joints), DT, stance=(True, False, True, True)).state
@@ -430,7 +450,7 @@ def test_walking_three_feet_zero_rates_stay_still(silo4_model, terrain_name):
     m = silo4_model
     stance = (True, True, True, False)
     plant = Plant(m, TERRAINS[terrain_name]())
-    s0 = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=stance)
+    s0 = plant.settle(rpy_pose([0.0, 0.0, 0.3]), lifted(m, m.q0, 3), "walking", stance=stance)
     s = s0
     for _ in range(10):
         res = plant.step(s, np.zeros(m.n_joints), DT)
@@ -499,7 +519,8 @@ def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
     q = m.q0.copy()
     sole = [m.joint_names.index(f"{li.limb.name}/sole") for li in m.legs]
     q[sole] = m.upper[sole]
-    s0 = s = plant.settle(pin.SE3.Identity(), q, "walking", stance=(True, True, True, False))
+    s0 = s = plant.settle(pin.SE3.Identity(), lifted(m, q, 3), "walking",
+                          stance=(True, True, True, False))
     twist = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0])
     for _ in range(10):
         res = plant.step(s, consistent_rates(m, s, twist), DT)
@@ -526,12 +547,48 @@ def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
         assert rim_gap(m, plant.terrain, 1, s.qj, s.T_world_B, R_WHEEL) < -5e-3
 
 
+@settings(max_examples=15, deadline=None)
+@given(field=st.lists(st.tuples(st.floats(-0.6, 0.6), st.floats(-0.7, 0.7),
+                                st.floats(0.0, 0.08), st.floats(0.15, 0.5)), max_size=4),
+       seed=st.integers(0, 2**16), down=st.floats(0.05, 0.3))
+def test_a_swing_foot_pushed_down_touches_down_and_never_penetrates(silo4_model, field, seed,
+                                                                   down):
+    """Random terrains: leg4, out of stance 3 cm up, is driven down (hip) at ``down`` m/s
+    with random commands on the other legs; no leg end ever goes into the ground (rim
+    clearance >= -1e-6 m): the plant blocks the swing foot at the terrain, where it touches
+    down and joins the stance."""
+    m = silo4_model
+    terrain = BumpTerrain([Bump(*b) for b in field]) if field else FlatTerrain()
+    plant = Plant(m, terrain)
+    stance = (True, True, True, False)
+    s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), lifted(m, m.q0, 3, 0.03), "walking",
+                     stance=stance)
+    if not all(s.support[:3]):  # the random field left a settle without its three feet
+        return
+    rng = np.random.default_rng(seed)
+    active = np.array(m.roles) == "active"
+    hip = m.joint_names.index("leg4/hip")
+    touched = False
+    for _ in range(int(0.06 / (down * DT)) + 20):  # 6 cm down: it must meet the ground
+        qd = np.zeros(m.n_joints)
+        qd[active] = rng.normal(0.0, 0.03, active.sum())
+        J = np.asarray(m.end_jacobian("leg4", s.qj))
+        qd[hip] = -down / float(J[2, 6 + hip])
+        res = plant.step(s, qd, DT, stance=stance)
+        s = res.state
+        touched |= "leg4" in res.touched_down
+        for i in range(4):
+            assert rim_gap(m, terrain, i, s.qj, s.T_world_B) >= -1e-6
+    assert touched
+
+
 @pytest.mark.parametrize("feet", FEET)
 def test_walking_inconsistent_rates_slip_but_stay_on_terrain(request, feet):
     m = walking_model(request, feet)
     terrain = bumps()
     plant = Plant(m, terrain)
-    s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), m.q0, "walking", stance=(True, True, True, False))
+    s = plant.settle(rpy_pose([0.0, 0.0, 0.3]), lifted(m, m.q0, 3), "walking",
+                     stance=(True, True, True, False))
     rng = np.random.default_rng(5)
     active = np.array(m.roles) == "active"
     residuals = []

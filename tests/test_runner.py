@@ -14,13 +14,14 @@ import pytest
 from hybrid_qp.control import load_formulation
 from hybrid_qp.experiment import run_experiment
 from hybrid_qp.rundir import load_run
+from hybrid_qp.sim.plant import PlantOptions
 from hybrid_qp.sim.runner import Simulation, body_jump
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
 @pytest.fixture(scope="module")
 def short_runs(tmp_path_factory):
-    """short_bump (20 s: rolling, one bump, walking, rolling again) with both formulations."""
+    """short_bump (30 s: rolling, one bump, walking, rolling again) with both formulations."""
     out = tmp_path_factory.mktemp("runs")
     return {f: run_experiment("short_bump", f, out / f, progress=False)
             for f in ("paper_pinv", "qp_qpsolvers_daqp")}
@@ -30,32 +31,33 @@ def short_runs(tmp_path_factory):
 def test_short_bump_metrics_within_bounds(short_runs, formulation):
     res = short_runs[formulation]
     m = res.metrics
-    # honest status: the plant's penetrations / hovers on short_bump are validity violations
+    # honest status, and on short_bump every validity check holds: no leg end in the
+    # ground, no carrying contact hovering, no one-step jump, no rate or position violation
     info = json.loads((res.out_dir / "run.json").read_text())
-    assert res.status == info["status"] == m["status"]
-    assert res.status in ("completed", "completed:violations")
-    assert (res.status == "completed") == (info["violations"] == [])
-    assert set(info["violation_details"]) == set(info["violations"]) == set(m["violations"])
-    assert all(v["value"] > v["limit"] for v in info["violation_details"].values())
-    assert set(info["not_checked"]) <= {"rate_violations"}  # not logged before item 4
+    assert res.status == info["status"] == m["status"] == "completed"
+    assert info["violations"] == [] and m["violations"] == []
+    assert info["not_checked"] == []
     assert (res.out_dir / "metrics.json").exists()
     assert not res.out_dir.with_name(res.out_dir.name + ".partial").exists()
-    # in walking the body follows the feet (it lags the path reference by up to a stride)
-    assert 0.8 * 20.0 / 400.0 <= m["circle_fraction"] <= 1.1 * 20.0 / 400.0
+    assert m["max_penetration_m"] <= 0.002 and m["max_hover_m"] <= 0.002
+    assert m["max_body_jump_m"] <= 0.005 and m["max_body_jump_rad"] <= math.radians(0.5)
+    assert m["rate_violation_steps"] == 0 and m["limit_violation_steps"] == 0
+    # the walk sets its own pace (swings as long as the foot speed needs): it covers the path
+    # more slowly than the rolling reference would
+    assert 0.4 * 30.0 / 400.0 <= m["circle_fraction"] <= 1.05 * 30.0 / 400.0
     assert m["mode_switches"] >= 2 and m["time_walking_s"] >= 3.5  # walked over the bump
     assert m["time_rolling_s"] >= 5.0
-    # 3.5 s nominal cycles; the first one of a walking period also holds the settling slot
-    # (0.875 s) and any stability-gated lift-off waits
-    assert 3.5 - 0.01 <= m["mean_cycle_s"] <= 3.5 + 0.875 + 0.3
-    assert m["min_cycle_s"] == pytest.approx(3.5, abs=0.05)
+    # a cycle is four slots of a shift (0.4375 s) and a swing that lasts at least the
+    # slot's swing time (0.4375 s), longer when the step needs it at 0.3 m/s
+    assert 3.5 - 0.01 <= m["min_cycle_s"] <= m["mean_cycle_s"] <= 12.0
     assert m["path_error_max_m"] < 0.10
     assert m["path_error_rms_m"] < 0.05
     assert m["max_roll_deg"] < 6.0 and m["max_pitch_deg"] < 4.0
     assert m["min_margin"] > 0.0 and not m["tipped_over"]
     assert m["max_contact_residual_m"] < 5e-3
     assert m["solver_failures"] == 0 and m["fallback_steps"] == 0
-    assert m["fallback_fraction"] == 0.0 and m["path_fraction"] > 0.8
-    assert 0.0 < m["max_body_jump_m"] < 0.02 and 0.0 < m["max_body_jump_rad"] < 0.05
+    assert m["fallback_fraction"] == 0.0 and m["path_fraction"] > 0.4
+    assert 0.0 < m["max_body_jump_m"] and 0.0 < m["max_body_jump_rad"]
     assert m["highest_terrain_m"]["left"] > 0.05  # the bump lies under the left track
     if formulation.startswith("qp"):
         assert m["limit_violation_steps"] == 0
@@ -66,8 +68,8 @@ def test_carrying_contacts_on_terrain_after_every_step(short_runs, formulation):
     with open(short_runs[formulation].out_dir / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
     herr = np.array([float(r["height_error"]) for r in rows])
-    assert np.max(herr) <= 1e-6
-    assert all(r["plant_converged"] == "1" for r in rows)
+    assert np.max(herr) <= PlantOptions().carry_tol  # carrying: on the ground within 1 mm
+    assert all(r["plant_converged"] == "1" for r in rows)  # converged and continuous
 
 
 def test_gait_order_in_the_run(short_runs):

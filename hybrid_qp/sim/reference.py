@@ -10,8 +10,9 @@ path speed and yaw rate); its height follows the terrain map (``E`` = map height
 height; the same height feedback holds walking's stance feet on the ground); its heading
 follows the tangent of its own circle with a lateral correction ``atan(k_lat * radial_error)``
 (steering through the shoulders: no lateral wheel slip is commanded). Walking: stance feet
-have zero rates; the swing foot follows the gait's semicircle; the body follows the gait's
-body reference. Body roll and pitch are levelled
+have zero rates and their contact's gap above the map (a wheel's lowest disc point, the
+contact the plant has too) as the height error; the swing foot follows the gait's swing
+trajectory; the body follows the gait's body reference. Body roll and pitch are levelled
 (reference 0) when they are desired quantities.
 """
 
@@ -33,6 +34,7 @@ from hybrid_qp.partition import (
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.gait import GaitPhase
 from hybrid_qp.sim.path import CirclePath, wrap_angle
+from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.terrain import Terrain
 
 __all__ = ["ReferenceContext", "leg_end_poses", "build_reference"]
@@ -93,6 +95,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     yaw_rate = path.direction * path.omega
     zero = np.zeros(3)
     des_pts: dict[str, np.ndarray] = {}
+    clear: np.ndarray | None = None  # contact clearances above the map, when needed
     # body
     if mode == "walking" and gait is not None:
         bp, bv = gait.body_p, gait.body_v
@@ -141,10 +144,13 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             ew = np.array([0.0, 0.0, err])
             _set_leg(rates, errors, leg, R, v, e, w, ew)
         elif stance_leg:
-            # a stance foot does not move; its measured height gap to the map is fed back so
-            # that the four-foot phases stay consistent (otherwise the rigid robot rocks onto
-            # one support triangle and the gap opens when a foot of that triangle lifts)
-            e = np.array([0.0, 0.0, float(ctx.terrain_map.height(p[0], p[1])) - p[2]])
+            # a stance foot does not move; the gap of its contact (a wheel's lowest disc
+            # point, a point foot's origin) above the map is fed back so that the four-foot
+            # phases stay consistent (otherwise the rigid robot rocks onto one support
+            # triangle and the gap opens when a foot of that triangle lifts)
+            if clear is None:
+                clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
+            e = np.array([0.0, 0.0, -float(clear[model.legs.index(li)])])
             _set_leg(rates, errors, leg, R, zero, e, zero, zero)
         elif gait is not None and gait.foot_p is not None and gait.foot_v is not None:
             _set_leg(rates, errors, leg, R, gait.foot_v, gait.foot_p - p, zero, zero)

@@ -283,7 +283,7 @@ class Simulation:
                     # view), on the contacts that carry it in the plant's own contact solve
                     carrying = tuple(bool(s) for s in state.support)
                     contact = [i for i, s in enumerate(carrying) if s]
-                    P, c = support_points(m, state.qj, contact)
+                    P, c = self._contact_points_B(state, contact)
                     up = up_in_body(state.T_world_B.rotation)
                     tip = tip_over(P, c, up)
                     fa = force_angle(P, c, up, m.total_mass)
@@ -333,6 +333,14 @@ class Simulation:
             mode_switches=[[float(a), b] for a, b in self.switcher.switches],
             **({"discontinuity": jump_stop} if jump_stop else {})))
         return RunSummary(out, status, k + 1, wall)
+
+    def _contact_points_B(self, state: PlantState, legs: list[int]
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's contact points of ``legs`` (its wheels' disc points, its point feet's
+        footholds) and the CoM, in B [m]: the support the tip-over measure is taken on."""
+        T = state.T_world_B
+        P_W = state.contact_points(legs)
+        return (T.rotation.T @ (P_W - T.translation).T).T, self.model.com(state.qj)
 
     def _margin_next(self, state: PlantState) -> float | None:
         """Measured margin of the support the gait's next swing leaves (None if unknown)."""

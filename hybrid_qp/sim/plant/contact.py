@@ -60,11 +60,11 @@ Mode and stance changes (at the start of a step, at the previous configuration)
 rolling -> walking locks the wheels; a wheel leg keeps its contact point (the rim point of
 the rolling state) and plants its current leg-end pose as its foothold. walking -> rolling
 unlocks the wheels, locks the passive joints not compliant in rolling where they are
-and drops the footholds; a wheel leg again keeps its contact point (the joint locks are the plant's integration,
-:mod:`~hybrid_qp.sim.plant.plant`). In walking a leg leaving stance releases its foothold;
-a leg entering stance plants one at its current leg-end pose (a point foot's snapped onto
-the terrain; a wheel leg's contact is its current lowest disc point): a foot or disc above
-the ground stays lifted until it touches.
+and drops the footholds; a wheel leg again keeps its contact point (the joint locks are the
+plant's integration, :mod:`~hybrid_qp.sim.plant.plant`). In walking a leg leaving stance
+releases its foothold; a leg entering stance plants one at its current leg-end pose (a
+point foot's snapped onto the terrain; a wheel leg's contact is its current lowest disc
+point): a foot or disc above the ground stays lifted until it touches.
 """
 
 from __future__ import annotations

@@ -93,6 +93,23 @@ class PlantState:
     qj_dot: np.ndarray | None = None
     normals: ContactNormals | None = None
 
+    def contact_points(self, legs: list[int] | tuple[int, ...]) -> np.ndarray:
+        """(len(legs), 3) world contact points [m] of stance legs: the disc point of a leg
+        with a wheel (``wheel_contacts``), else its foothold's origin.
+
+        Raises:
+            ValueError: A leg of ``legs`` has no contact point (not in stance).
+        """
+        out = []
+        for i in legs:
+            c = self.wheel_contacts[i]
+            if c is None and self.footholds[i] is not None:
+                c = self.footholds[i].translation
+            if c is None:
+                raise ValueError(f"leg {i} has no contact point (not in stance)")
+            out.append(np.asarray(c, dtype=float))
+        return np.array(out).reshape(len(out), 3)
+
     def copy(self) -> PlantState:
         """A deep copy (poses and arrays copied)."""
         return PlantState(

@@ -14,7 +14,10 @@ mass lies inside the support polygon (convex hull of the carrying contacts) with
 is used (the robot is then tipping; the runner's stability check decides). For a
 quadrilateral this reproduces statics: the robot rocks on its "high" diagonal and rests on
 the triangle that holds the CoM. Soft (no-slip) rows are kept only for legs that carried at
-the previous step: a leg touching down has none in that step (it lands where it lands).
+the previous step: a leg touching down has none in that step (it lands where it lands); a
+leg that carried and lifts by more than ``carry_tol`` loses them and the triple is solved
+again, unless that re-solve would put one of the other contacts into the ground (then it
+sits on the boundary: the solve that held it is used).
 
 Compliant legs
 --------------
@@ -146,17 +149,25 @@ def select_support(closure: Closure, T0: pin.SE3, qj0: np.ndarray, st: Stance,
         else:
             hard = tri
             keep = set(carried)
+            before: ClosureSolution | None = None
             for attempt in range(3):
                 soft = tuple(st.target and j in keep for j in range(k))
                 sol = closure.solve(T0, qj0, st, tri, soft)
                 total += sol.iterations
                 if not sol.finite:
                     break
+                if before is not None and any(float(sol.ev.gap[j]) < -o.touch_tol
+                                              for j in range(k) if j not in tri):
+                    # released, a contact that had lifted goes into the ground: it is at the
+                    # boundary, not free; keep the solve that held it (it stays up)
+                    sol = before
+                    break
                 gone = {j for j in keep if j not in tri
                         and abs(float(sol.ev.gap[j])) > o.carry_tol}
                 if not gone or attempt == 2:
                     break
                 keep -= gone
+                before = sol
         others = [j for j in range(k) if j not in hard]
         touching = {j for j in others if abs(float(sol.ev.gap[j])) <= o.carry_tol} \
             if sol.finite else set()
