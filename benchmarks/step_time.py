@@ -27,6 +27,7 @@ import copy
 import os
 import platform
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -64,8 +65,9 @@ def record_problems(scenario: str, duration: float) -> tuple[Simulation, list[di
         return inner(problem)
 
     sim.controller.step = step  # type: ignore[method-assign]
-    sim.run(Path(os.environ.get("TMPDIR", "/tmp")) / "hybrid_qp_step_time_run",
-            duration=duration, progress=False)
+    # a scratch run directory of our own (a fixed name would meet an earlier run's)
+    with tempfile.TemporaryDirectory(prefix="hybrid_qp_step_time_") as scratch:
+        sim.run(Path(scratch) / "run", duration=duration, progress=False)
     return sim, rec
 
 

@@ -409,17 +409,21 @@ def test_summary_contents(tmp_path: Path) -> None:
         assert m["commit"] and f"hybrid_qp {m['hybrid_qp']} ({m['commit']})." in md
     lines = [ln for ln in md.splitlines() if ln.startswith("|")]
     head = [c.strip() for c in lines[0].strip("|").split("|")]
-    assert head == ["scenario", "formulation", "status", "fraction completed",
+    assert head == ["scenario", "formulation", "status", "validity violations",
+                    "fraction completed", "path covered",
                     "max path error [cm]", "RMS path error [cm]", "max roll / pitch [deg]",
-                    "min tip-over margin", "limit violations", "solver failures / fallbacks",
+                    "min tip-over margin", "max penetration / hover [mm]",
+                    "max body jump [mm] / [deg]", "limit violations",
+                    "solver failures / fallbacks",
                     "time in walking [s]", "mean cycle [s]", "step time median / p99 [us]",
                     "real-time factor"]
     assert len(lines) == 2 + 4
     # paper_circle / qp_qpsolvers_daqp: i = 12 in fake_metrics
     cells = [c.strip() for c in lines[-1].strip("|").split("|")]
-    assert cells == ["paper_circle", "qp_qpsolvers_daqp", "completed", "n/a",
+    assert cells == ["paper_circle", "qp_qpsolvers_daqp", "completed", "-", "n/a", "n/a",
                      f"{1.23 * 12:.2f}", f"{0.4 * 12:.2f}", "18.00 / 0.25",
-                     f"{0.1 / 12:.3f}", "12", "24 / 12", "3.2", "n/a", "250 / 1500", "4.00"]
+                     f"{0.1 / 12:.3f}", "n/a", "n/a", "12", "24 / 12", "3.2", "n/a",
+                     "250 / 1500", "4.00"]
 
 
 def test_results_md_splice_idempotent(tmp_path: Path) -> None:
@@ -603,5 +607,5 @@ def test_real_bench_killed_and_resumed(tmp_path: Path) -> None:
     for r in rows:
         assert float(r["fraction_completed"]) == 1.0 and int(r["n_steps"]) == 100
         assert Path(r["run_dir"]).is_dir() and not Path(r["run_dir"] + ".partial").exists()
-    assert "| short_bump | qp_qpsolvers_daqp | completed | 1.000 |" in \
+    assert "| short_bump | qp_qpsolvers_daqp | completed | - | 1.000 |" in \
         (out / "summary.md").read_text()

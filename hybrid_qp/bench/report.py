@@ -48,6 +48,14 @@ def _pair(row: dict[str, str], a: str, b: str, spec: str, scale: float = 1.0) ->
     return f"{_fmt(va, spec, scale)} / {_fmt(vb, spec, scale)}"
 
 
+def _jump(row: dict[str, str]) -> str:
+    """``max_body_jump_m`` [mm] / ``max_body_jump_deg`` [deg] (n/a where missing)."""
+    m, d = _num(row, "max_body_jump_m"), _num(row, "max_body_jump_deg")
+    if m is None and d is None:
+        return "n/a"
+    return f"{_fmt(m, '.1f', 1e3)} / {_fmt(d, '.2f')}"
+
+
 def _md(s: str, limit: int = 100) -> str:
     s = " ".join(s.split())
     if len(s) > limit:
@@ -60,11 +68,17 @@ _TABLE: tuple[tuple[str, Callable[[dict[str, str]], str]], ...] = (
     ("scenario", lambda r: _md(r.get("scenario", ""))),
     ("formulation", lambda r: _md(r.get("formulation", ""))),
     ("status", lambda r: _md(r.get("status", "") or "n/a")),
+    ("validity violations", lambda r: _md(", ".join(
+        v for v in r.get("violations", "").split(";") if v) or "-")),
     ("fraction completed", lambda r: _fmt(_num(r, "fraction_completed"), ".3f")),
+    ("path covered", lambda r: _fmt(_num(r, "path_fraction"), ".3f")),
     ("max path error [cm]", lambda r: _fmt(_num(r, "path_error_max_m"), ".2f", 100.0)),
     ("RMS path error [cm]", lambda r: _fmt(_num(r, "path_error_rms_m"), ".2f", 100.0)),
     ("max roll / pitch [deg]", lambda r: _pair(r, "max_roll_deg", "max_pitch_deg", ".2f")),
     ("min tip-over margin", lambda r: _fmt(_num(r, "min_margin"), ".3f")),
+    ("max penetration / hover [mm]",
+     lambda r: _pair(r, "max_penetration_m", "max_hover_m", ".1f", 1e3)),
+    ("max body jump [mm] / [deg]", lambda r: _jump(r)),
     ("limit violations", lambda r: _fmt(_num(r, "limit_violation_steps"), ".0f")),
     ("solver failures / fallbacks",
      lambda r: _pair(r, "solver_failures", "fallback_steps", ".0f")),
