@@ -12,7 +12,7 @@ hybrid-qp bench benchmarks/bench_seeds.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
 python benchmarks/bad_inputs_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp analyze > benchmarks/results/analyze.txt
-hybrid-qp plots benchmarks/results/paper/runs/paper_circle-paper_pinv-r1 benchmarks/results/paper/runs/paper_circle-qp_qpsolvers_daqp-r1 --out benchmarks/figures
-hybrid-qp animate benchmarks/results/short/runs/short_bump-qp_qpsolvers_daqp-r1 --out benchmarks/figures/short_bump_qp.gif --fps 8 --max-frames 48
+hybrid-qp plots benchmarks/results/paper/runs/paper_circle-paper_pinv-r1 benchmarks/results/paper/runs/paper_circle-qp_qpsolvers_daqp-r1 --out benchmarks/figures --force
+hybrid-qp animate benchmarks/results/short/runs/short_bump-qp_qpsolvers_daqp-r1 --out benchmarks/figures/short_bump_qp.gif --fps 8 --max-frames 48 --force
 python benchmarks/paper_table.py --results-md benchmarks/RESULTS.md
-hybrid-qp plots benchmarks/results/offtrack/runs/paper_circle_offtrack-paper_pinv-r1 benchmarks/results/offtrack/runs/paper_circle_offtrack-qp_qpsolvers_daqp-r1 --out benchmarks/figures/offtrack
+hybrid-qp plots benchmarks/results/offtrack/runs/paper_circle_offtrack-paper_pinv-r1 benchmarks/results/offtrack/runs/paper_circle_offtrack-qp_qpsolvers_daqp-r1 --out benchmarks/figures/offtrack --force

@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("plots", help="the paper's figures for one or more run directories")
     s.add_argument("runs", nargs="+")
     s.add_argument("--out", required=True, help="output directory for PNGs")
+    s.add_argument("--force", action="store_true",
+                   help="replace figures hybrid_qp wrote earlier in --out (never other files)")
     cmds["plots"] = _lazy("plots")
 
     s = sub.add_parser("animate", help="animate a run directory")
@@ -121,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None, help="output file (.gif or .html)")
     s.add_argument("--fps", type=int, default=10)
     s.add_argument("--max-frames", type=int, default=200)
+    s.add_argument("--force", action="store_true",
+                   help="replace an animation hybrid_qp wrote earlier at --out (never other "
+                        "files)")
     cmds["animate"] = _lazy("animate")
     p.set_defaults(_cmds=cmds)
     return p

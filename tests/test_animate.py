@@ -11,8 +11,9 @@ from PIL import Image
 from run_fixtures import edit_info, make_synthetic_run
 
 from hybrid_qp.cli import main
-from hybrid_qp.exceptions import ConfigError, TerrainError
+from hybrid_qp.exceptions import ConfigError, OutputError, TerrainError
 from hybrid_qp.report.animate import animate_run, terrain_height_function
+from hybrid_qp.report.files import is_own_output
 from hybrid_qp.rundir import load_run
 
 BUMPS = [{"x": 0.4, "y": 0.2, "height": 0.15, "radius": 0.5},
@@ -120,3 +121,24 @@ def test_unknown_robot_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as ei:
         animate_run(rd, max_frames=2)
     assert ei.value.field == "robot" and "no_such_robot" in str(ei.value)
+
+
+def test_animations_never_replace_a_file_hybrid_qp_did_not_write(bumpy: Path,
+                                                                 tmp_path: Path) -> None:
+    foreign = tmp_path / "mine.gif"
+    Image.new("RGB", (4, 4)).save(foreign, "GIF")
+    before = foreign.read_bytes()
+    for force in (False, True):
+        with pytest.raises(OutputError, match="not written by hybrid_qp"):
+            animate_run(bumpy, foreign, max_frames=2, force=force)
+    assert foreign.read_bytes() == before
+    own = animate_run(bumpy, tmp_path / "a.gif", max_frames=2)
+    assert is_own_output(own)
+    with pytest.raises(OutputError, match="pass --force"):
+        animate_run(bumpy, own, max_frames=2)
+    assert animate_run(bumpy, own, max_frames=3, force=True) == own
+    with Image.open(own) as im:
+        assert getattr(im, "n_frames", 1) == 3
+    html = animate_run(bumpy, tmp_path / "a.html", max_frames=2)
+    assert is_own_output(html)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.html", "mine.gif"]

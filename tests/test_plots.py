@@ -12,7 +12,8 @@ from run_fixtures import make_synthetic_run
 
 import hybrid_qp
 from hybrid_qp.cli import main
-from hybrid_qp.exceptions import ConfigError
+from hybrid_qp.exceptions import ConfigError, OutputError
+from hybrid_qp.report.files import is_own_output
 from hybrid_qp.report.plots import FIGURES, RunModels, decimate, make_figures, run_labels
 from hybrid_qp.rundir import load_run
 
@@ -162,3 +163,31 @@ def test_figure_legs_come_from_the_robot_file(tmp_path: Path) -> None:
     (rd / "run.json").write_text(json.dumps({**info, "robot": str(robot)}))
     fig4, fig6 = titles(rd)
     assert fig4.startswith("leg3 active joints") and fig6.startswith("leg1 active joints")
+
+
+def test_figures_never_replace_a_file_hybrid_qp_did_not_write(runs: tuple[Path, Path],
+                                                              tmp_path: Path) -> None:
+    out = tmp_path / "figs"
+    out.mkdir()
+    foreign = out / "fig7_roll_pitch.png"
+    Image.new("RGB", (4, 4)).save(foreign, "PNG")  # a user's PNG of a figure's name
+    before = foreign.read_bytes()
+    for force in (False, True):
+        with pytest.raises(OutputError, match="not written by hybrid_qp"):
+            make_figures([runs[0]], out, force=force)
+    assert foreign.read_bytes() == before
+    assert sorted(p.name for p in out.iterdir()) == ["fig7_roll_pitch.png"]  # nothing written
+
+
+def test_own_figures_are_marked_and_replaced_only_with_force(runs: tuple[Path, Path],
+                                                             tmp_path: Path) -> None:
+    out = tmp_path / "figs"
+    paths = make_figures([runs[0]], out)
+    assert paths and all(is_own_output(p) for p in paths)
+    with pytest.raises(OutputError, match="pass --force"):
+        make_figures([runs[0]], out)
+    again = make_figures([runs[0]], out, force=True)
+    assert [p.name for p in again] == [p.name for p in paths]
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
+    assert main(["plots", str(runs[0]), "--out", str(out)]) == 2  # the CLI: one line, exit 2
+    assert main(["plots", str(runs[0]), "--out", str(out), "--force"]) == 0

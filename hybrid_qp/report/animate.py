@@ -31,7 +31,9 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from hybrid_qp.exceptions import ConfigError, TerrainError
 from hybrid_qp.metrics import leg_circle_radius
+from hybrid_qp.report.files import HTML_MARK, MARK, check_output_file, write_atomically
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
+from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RUN_JSON, RunData, load_run
 
 __all__ = ["animate_run", "cli_animate", "terrain_height_function"]
@@ -92,10 +94,19 @@ def _box_faces(size: tuple[float, float, float], R: np.ndarray, p: np.ndarray) -
     return [w[list(f)] for f in idx]
 
 
+class _MarkedGifWriter(PillowWriter):
+    """matplotlib's GIF writer, with hybrid_qp's mark as the GIF comment."""
+
+    def finish(self) -> None:
+        self._frames[0].save(self.outfile, save_all=True, append_images=self._frames[1:],
+                             duration=int(1000 / self.fps), loop=0,
+                             comment=f"{MARK} (hybrid-qp animate)".encode())
+
+
 def _writer(out: Path, fps: int) -> AbstractMovieWriter:
     suffix = out.suffix.lower()
     if suffix == ".gif":
-        return PillowWriter(fps=fps)
+        return _MarkedGifWriter(fps=fps)
     if suffix in (".html", ".htm"):
         return HTMLWriter(fps=fps, embed_frames=True)
     raise ConfigError(f"unsupported output type {out.suffix!r}; use .gif or .html",
@@ -103,7 +114,7 @@ def _writer(out: Path, fps: int) -> AbstractMovieWriter:
 
 
 def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 10,
-                max_frames: int = 200) -> Path:
+                max_frames: int = 200, *, force: bool = False) -> Path:
     """Animate a run directory.
 
     Args:
@@ -111,6 +122,8 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 1
         out: Output ``.gif`` or ``.html`` (default ``run_dir/animation.gif``).
         fps: Frames per second of the output, >= 1.
         max_frames: Upper bound on the number of frames, >= 1, spread evenly over the run.
+        force: Replace an animation this program wrote earlier at ``out``
+            (:mod:`~hybrid_qp.report.files`); any other file there is never replaced.
 
     Returns:
         The written file.
@@ -130,6 +143,7 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 1
         raise ConfigError("no rows to animate", source=run.run_dir / "timeseries.csv")
     out_path = Path(out) if out is not None else run.run_dir / "animation.gif"
     writer = _writer(out_path, fps)
+    check_output_file(out_path, "write the animation", force)
     model = load_run_model(run)
     qj = model_joints(run, model)
     h = terrain_height_function(run)
@@ -158,71 +172,84 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 1
         out_path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create output directory ({exc})", source=out_path) from None
-    with writer.saving(fig, str(out_path), dpi=DPI):
-        for k in frames:
-            T = base_pose(run, int(k))
-            b = T.translation
-            ax.cla()
-            # terrain patch around the robot
-            X, Y = np.meshgrid(b[0] + g, b[1] + g)
-            Z = h(X, Y)
-            z_ground = float(h(np.array(b[0]), np.array(b[1])))
-            ax.plot_surface(X, Y, Z, cmap="terrain", alpha=0.6, linewidth=0,
-                            antialiased=False, vmin=z_ground - 0.12, vmax=z_ground + 0.25)
-            for cpts, col in circles:
-                inside = np.all(np.abs(cpts[:, :2] - b[:2]) <= VIEW_HALF, axis=1)
-                sel = np.where(inside[:, None], cpts, np.nan)
-                ax.plot(sel[:, 0], sel[:, 1], sel[:, 2], color=col, lw=1.5)
-            track = run.base[: k + 1]
-            near = np.all(np.abs(track[:, :2] - b[:2]) <= VIEW_HALF, axis=1)
-            tr = np.where(near[:, None], track, np.nan)
-            ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], color="k", lw=0.8, alpha=0.6)
-            # body
-            ax.add_collection3d(Poly3DCollection(_box_faces(size, T.rotation, b),
-                                                 facecolor="tab:gray", edgecolor="k",
-                                                 alpha=0.45, linewidths=0.6))
-            # limbs, wheels, leg-ends
-            pts = limb_points(model, qj[k], T)
-            for li in model.limbs:
-                p = pts[li.limb.name]
-                ax.plot(p[:-1, 0], p[:-1, 1], p[:-1, 2], color="tab:blue", lw=2.0,
-                        marker="o", ms=2.5)
-                if li.limb.end.radius > 0:
-                    hub = model.data.oMf[li.carrier_frame]
-                    phi = np.linspace(0.0, 2.0 * math.pi, 33)
-                    R = hub.rotation
-                    ring = (hub.translation + li.limb.end.radius
-                            * (np.outer(np.cos(phi), R[:, 0]) + np.outer(np.sin(phi), R[:, 1])))
-                    ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="0.15", lw=1.2)
-                else:
-                    ax.plot(p[-2:, 0], p[-2:, 1], p[-2:, 2], color="tab:blue", lw=2.0)
-                if li.limb.name in run.legs:
-                    j = run.legs.index(li.limb.name)
-                    on = bool(run.contact[k, j])
-                    e = run.end[k, j]
-                    ax.scatter([e[0]], [e[1]], [e[2]], s=22, color="tab:red",
-                               facecolors="tab:red" if on else "none", depthshade=False)
-                else:
-                    ax.scatter(*p[-1], s=14, color="tab:purple", depthshade=False)
-            ax.set_xlim(b[0] - VIEW_HALF, b[0] + VIEW_HALF)
-            ax.set_ylim(b[1] - VIEW_HALF, b[1] + VIEW_HALF)
-            ax.set_zlim(z_ground - 0.15, z_ground - 0.15 + VIEW_HEIGHT)
-            ax.set_box_aspect((2.0 * VIEW_HALF, 2.0 * VIEW_HALF, VIEW_HEIGHT), zoom=1.25)
-            ax.view_init(elev=22.0, azim=math.degrees(float(run.rpy[k, 2])) + 210.0)
-            ax.set_xlabel("x [m]", fontsize=7)
-            ax.set_ylabel("y [m]", fontsize=7)
-            ax.set_zlabel("z [m]", fontsize=7)
-            ax.tick_params(labelsize=6)
-            margin = run.margin[k]
-            ax.set_title(f"{run.label}   t = {run.t[k]:7.2f} s   {run.mode[k]}"
-                         + (f"   margin {margin:+.3f}" if np.isfinite(margin) else ""),
-                         fontsize=9)
-            writer.grab_frame()
-    return out_path
+
+    def write(tmp: Path) -> None:
+        with writer.saving(fig, str(tmp), dpi=DPI):
+            _draw_frames(writer, ax, frames, run, model, qj, h, size, circles, g)
+        if tmp.suffix.lower() in (".html", ".htm"):
+            with tmp.open("a", encoding="utf-8") as fh:
+                fh.write("\n" + HTML_MARK + "\n")
+
+    return write_atomically(out_path, write)
+
+
+def _draw_frames(writer: AbstractMovieWriter, ax: Any, frames: np.ndarray, run: RunData,
+                 model: KinematicsModel, qj: np.ndarray, h: Callable[..., Any],
+                 size: Any, circles: list[tuple[np.ndarray, str]], g: np.ndarray) -> None:
+    """Draw and grab every frame of ``frames`` (row indices of ``run``)."""
+    for k in frames:
+        T = base_pose(run, int(k))
+        b = T.translation
+        ax.cla()
+        # terrain patch around the robot
+        X, Y = np.meshgrid(b[0] + g, b[1] + g)
+        Z = h(X, Y)
+        z_ground = float(h(np.array(b[0]), np.array(b[1])))
+        ax.plot_surface(X, Y, Z, cmap="terrain", alpha=0.6, linewidth=0,
+                        antialiased=False, vmin=z_ground - 0.12, vmax=z_ground + 0.25)
+        for cpts, col in circles:
+            inside = np.all(np.abs(cpts[:, :2] - b[:2]) <= VIEW_HALF, axis=1)
+            sel = np.where(inside[:, None], cpts, np.nan)
+            ax.plot(sel[:, 0], sel[:, 1], sel[:, 2], color=col, lw=1.5)
+        track = run.base[: k + 1]
+        near = np.all(np.abs(track[:, :2] - b[:2]) <= VIEW_HALF, axis=1)
+        tr = np.where(near[:, None], track, np.nan)
+        ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], color="k", lw=0.8, alpha=0.6)
+        # body
+        ax.add_collection3d(Poly3DCollection(_box_faces(size, T.rotation, b),
+                                             facecolor="tab:gray", edgecolor="k",
+                                             alpha=0.45, linewidths=0.6))
+        # limbs, wheels, leg-ends
+        pts = limb_points(model, qj[k], T)
+        for li in model.limbs:
+            p = pts[li.limb.name]
+            ax.plot(p[:-1, 0], p[:-1, 1], p[:-1, 2], color="tab:blue", lw=2.0,
+                    marker="o", ms=2.5)
+            if li.limb.end.radius > 0:
+                hub = model.data.oMf[li.carrier_frame]
+                phi = np.linspace(0.0, 2.0 * math.pi, 33)
+                R = hub.rotation
+                ring = (hub.translation + li.limb.end.radius
+                        * (np.outer(np.cos(phi), R[:, 0]) + np.outer(np.sin(phi), R[:, 1])))
+                ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="0.15", lw=1.2)
+            else:
+                ax.plot(p[-2:, 0], p[-2:, 1], p[-2:, 2], color="tab:blue", lw=2.0)
+            if li.limb.name in run.legs:
+                j = run.legs.index(li.limb.name)
+                on = bool(run.contact[k, j])
+                e = run.end[k, j]
+                ax.scatter([e[0]], [e[1]], [e[2]], s=22, color="tab:red",
+                           facecolors="tab:red" if on else "none", depthshade=False)
+            else:
+                ax.scatter(*p[-1], s=14, color="tab:purple", depthshade=False)
+        ax.set_xlim(b[0] - VIEW_HALF, b[0] + VIEW_HALF)
+        ax.set_ylim(b[1] - VIEW_HALF, b[1] + VIEW_HALF)
+        ax.set_zlim(z_ground - 0.15, z_ground - 0.15 + VIEW_HEIGHT)
+        ax.set_box_aspect((2.0 * VIEW_HALF, 2.0 * VIEW_HALF, VIEW_HEIGHT), zoom=1.25)
+        ax.view_init(elev=22.0, azim=math.degrees(float(run.rpy[k, 2])) + 210.0)
+        ax.set_xlabel("x [m]", fontsize=7)
+        ax.set_ylabel("y [m]", fontsize=7)
+        ax.set_zlabel("z [m]", fontsize=7)
+        ax.tick_params(labelsize=6)
+        margin = run.margin[k]
+        ax.set_title(f"{run.label}   t = {run.t[k]:7.2f} s   {run.mode[k]}"
+                     + (f"   margin {margin:+.3f}" if np.isfinite(margin) else ""),
+                     fontsize=9)
+        writer.grab_frame()
 
 
 def cli_animate(args: argparse.Namespace) -> int:
     """``hybrid-qp animate RUN_DIR [--out F] [--fps N] [--max-frames N]``."""
-    path = animate_run(args.run, args.out, args.fps, args.max_frames)
+    path = animate_run(args.run, args.out, args.fps, args.max_frames, force=args.force)
     print(path)
     return 0

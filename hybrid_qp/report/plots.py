@@ -38,10 +38,11 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from PIL import Image
+from PIL import Image, PngImagePlugin
 
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import Cycle, leg_circle_radius, walking_cycles, walking_periods
+from hybrid_qp.report.files import MARK, check_output_file, write_atomically
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunData, load_run
@@ -118,8 +119,11 @@ def save_png(fig: Figure, path: str | Path) -> Path:
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     img = Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB")
-    img.quantize(256, method=Image.Quantize.FASTOCTREE).save(path, "PNG", optimize=True)
-    return Path(path)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"{MARK} (hybrid-qp plots)")  # the mark: report/files.py
+    pal = img.quantize(256, method=Image.Quantize.FASTOCTREE)
+    return write_atomically(Path(path), lambda tmp: pal.save(tmp, "PNG", optimize=True,
+                                                             pnginfo=info))
 
 
 def _shade_walking(ax: Axes, run: RunData, color: str = "0.5", alpha: float = 0.15,
@@ -512,7 +516,7 @@ FIGURES: dict[str, Callable[..., Figure | str]] = {
 
 # --------------------------------------------------------------------------- entry points
 def make_figures(run_dirs: Sequence[str | Path], out_dir: str | Path,
-                 skipped: list[str] | None = None) -> list[Path]:
+                 skipped: list[str] | None = None, *, force: bool = False) -> list[Path]:
     """Write every figure of :data:`FIGURES` for one run or a comparison of runs.
 
     Args:
@@ -520,17 +524,23 @@ def make_figures(run_dirs: Sequence[str | Path], out_dir: str | Path,
         out_dir: Output directory (created if needed).
         skipped: If given, a message per skipped figure is appended to it (they are also
             logged at WARNING level).
+        force: Replace figures this program wrote earlier (:mod:`~hybrid_qp.report.files`);
+            a file of a figure's name that it did not write is never replaced.
 
     Returns:
         The PNG files written, in :data:`FIGURES` order.
 
     Raises:
         ConfigError: no run given, or a run directory is missing or corrupt.
+        OutputError: a figure's file exists and is not ours, or is ours without ``force``
+            (checked for every figure before any is written).
     """
     if not run_dirs:
         raise ConfigError("no run directory given", source="<cli>", field="runs")
     runs = [load_run(d) for d in run_dirs]
     out = Path(out_dir)
+    for fname in FIGURES:
+        check_output_file(out / fname, "write the figure", force)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -554,7 +564,7 @@ def make_figures(run_dirs: Sequence[str | Path], out_dir: str | Path,
 def cli_plots(args: argparse.Namespace) -> int:
     """``hybrid-qp plots RUN... --out DIR``: write the figures and list them."""
     skipped: list[str] = []
-    paths = make_figures(args.runs, args.out, skipped)
+    paths = make_figures(args.runs, args.out, skipped, force=args.force)
     for p in paths:
         print(p)
     for msg in skipped:
