@@ -39,7 +39,8 @@ def _gait(terrain=None, **kw):
 
 
 def _feet(gait, t):
-    return {leg: np.append(gait._path_frame_point(t, NOMINAL[leg]), 0.0) for leg in NOMINAL}
+    return {leg: np.append(gait.path.offset_point(t, NOMINAL[leg][1], NOMINAL[leg][0]), 0.0)
+            for leg in NOMINAL}
 
 
 def _walk(g, t0, t1, terrain, dt=0.01, feet_at=None):

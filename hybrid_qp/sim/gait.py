@@ -239,15 +239,9 @@ class CrawlGait:
         self._swing: SwingTrajectory | None = None
         self._swing_leg = ""
         self._swing_t0 = 0.0
-        self._swing_cycle = (0, 0)
         self.touchdowns: list[tuple[float, str, float]] = []  # (t, leg, s past the plan)
 
     # ----------------------------------------------------------------- geometry
-    def _path_frame_point(self, t: float, off: np.ndarray) -> np.ndarray:
-        x, y, yaw = self.path.body_pose(t)
-        c, s = math.cos(yaw), math.sin(yaw)
-        return np.array([x + c * off[0] - s * off[1], y + s * off[0] + c * off[1]])
-
     def foothold(self, leg: str, t_ref: float, p0: np.ndarray | None = None) -> np.ndarray:
         """Next foothold of ``leg`` (3,) in W: on its track at path time ``t_ref`` + half a
         cycle, at most ``max_step`` from the lift-off point ``p0`` (module docstring)."""
@@ -397,7 +391,6 @@ class CrawlGait:
                                  descent_speed=c.descent_speed, max_descent=c.max_descent)
         self._swing_leg, self._swing_t0 = leg, t
         self._swing_slot = k_total
-        self._swing_cycle = (slot, cycle)
         out = self._swing_phase(t, feet_W, frozenset())
         if out is None:  # unreachable: a swing does not end at its first instant
             raise RuntimeError("swing ended at lift-off")
@@ -420,6 +413,6 @@ class CrawlGait:
             return None
         p, v = traj.at(tau)
         b_to = self._body_to if self._body_to is not None else np.zeros(2)
-        slot, cycle = self._swing_cycle
+        cycle, slot = divmod(self._swing_slot, len(self.cfg.order))
         return GaitPhase(leg, leg, p, v, b_to.copy(), np.zeros(2), False, slot, cycle,
                          target=traj.p1)

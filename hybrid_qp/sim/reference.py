@@ -112,7 +112,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     rates[yaw] = yaw_rate
     errors[yaw] = float(wrap_angle(path.heading(t) - rpy[2]))
     x_p, y_p, yaw_p = path.body_pose(t)
-    for li, T in zip(model.legs, poses):
+    for i, (li, T) in enumerate(zip(model.legs, poses)):
         leg = li.limb.name
         lat = ctx.lateral[leg]
         p = T.translation
@@ -150,7 +150,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             # triangle and the gap opens when a foot of that triangle lifts)
             if clear is None:
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
-            e = np.array([0.0, 0.0, -float(clear[model.legs.index(li)])])
+            e = np.array([0.0, 0.0, -float(clear[i])])
             _set_leg(rates, errors, leg, R, zero, e, zero, zero)
         elif gait is not None and gait.foot_p is not None and gait.foot_v is not None:
             _set_leg(rates, errors, leg, R, gait.foot_v, gait.foot_p - p, zero, zero)

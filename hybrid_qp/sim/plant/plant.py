@@ -230,8 +230,7 @@ class Plant:
                 if not new_stance[i] and idx.size:
                     q_new[idx] += a * (self.model.q0[idx] - q_new[idx])
         st, sol, iters = self._solve(state, q_new, dt, new_mode, new_stance, src)
-        accepted = sol is not None and sol.finite and (sol.converged
-                                                       or sol.hard_max <= o.touch_tol)
+        accepted = self._accepted(sol)
         touched: list[int] = []
         if new_mode == "walking" and accepted and sol is not None:
             # a foot the step would push into the ground touches down: it is blocked at the
@@ -241,8 +240,7 @@ class Plant:
                 new_stance = tuple(new_stance[i] or i in touched for i in range(n))
                 st, sol, more = self._solve(state, q_new, dt, new_mode, new_stance, src)
                 iters += more
-                accepted = sol is not None and sol.finite and (sol.converged
-                                                               or sol.hard_max <= o.touch_tol)
+                accepted = self._accepted(sol)
         residual, height_err, max_gap = 0.0, 0.0, 0.0
         lifted: list[str] = []
         if sol is None:
@@ -309,6 +307,12 @@ class Plant:
             return st, None, 0
         sol, iters = select_support(self.closure, T_guess, q_new, st, prev_support, ref)
         return st, sol, iters
+
+    def _accepted(self, sol: ClosureSolution | None) -> bool:
+        """A solve whose configuration the step uses: finite, and converged or with its hard
+        residual within ``touch_tol`` (module docstring, *Failure*)."""
+        return sol is not None and sol.finite and (sol.converged
+                                                   or sol.hard_max <= self.options.touch_tol)
 
     def _penetrating(self, sol: ClosureSolution, stance: tuple[bool, ...], src: str
                      ) -> list[int]:
