@@ -238,16 +238,19 @@ def test_rolling_random_commands_keep_wheels_on_terrain(silo4_model, terrain_nam
         assert res.height_error <= plant.options.carry_tol
         assert np.isfinite(s.qj).all() and np.isfinite(s.T_world_B.homogeneous).all()
         np.testing.assert_array_equal(s.qj[passive], q_passive)  # locked while rolling
+        exact = 0
         for i in range(4):
             gap = rim_gap(m, terrain, i, s.qj, s.T_world_B)
             assert gap >= -1e-6  # no wheel penetrates
             if s.support[i]:
                 assert abs(gap) <= plant.options.carry_tol + 1e-9
+                exact += abs(gap) <= 1e-6
                 assert s.wheel_contacts[i][2] == pytest.approx(
                     terrain.height(*s.wheel_contacts[i][:2]), abs=plant.options.carry_tol)
             else:
                 assert gap > 1e-6 and m.legs[i].limb.name in res.lifted
         assert sum(s.support) >= 3  # unequal legs or bumps: a rigid robot rocks onto 3
+        assert exact >= 3  # the hard triple touches exactly
 
 
 @pytest.mark.parametrize("feet", FEET)
@@ -554,6 +557,7 @@ def test_walking_locked_wheel_rolls_on_its_rim(request, feet):
 def test_a_swing_foot_pushed_down_touches_down_and_never_penetrates(silo4_model, field, seed,
                                                                    down):
     """Random terrains: leg4, out of stance 3 cm up, is driven down (hip) at ``down`` m/s
+    until 3 cm past the ground it started above
     with random commands on the other legs; no leg end ever goes into the ground (rim
     clearance >= -1e-6 m): the plant blocks the swing foot at the terrain, where it touches
     down and joins the stance."""
@@ -569,7 +573,8 @@ def test_a_swing_foot_pushed_down_touches_down_and_never_penetrates(silo4_model,
     active = np.array(m.roles) == "active"
     hip = m.joint_names.index("leg4/hip")
     touched = False
-    for _ in range(int(0.06 / (down * DT)) + 20):  # 6 cm down: it must meet the ground
+    gap0 = rim_gap(m, terrain, 3, s.qj, s.T_world_B)  # 3 cm, more when the body settles tilted
+    for _ in range(int((gap0 + 0.03) / (down * DT)) + 20):  # 3 cm past the ground: it meets it
         qd = np.zeros(m.n_joints)
         qd[active] = rng.normal(0.0, 0.03, active.sum())
         J = np.asarray(m.end_jacobian("leg4", s.qj))
