@@ -409,7 +409,7 @@ def test_minimal_formulation_loads_with_documented_defaults(text, tmp_path):
     path.write_text(text)
     cfg = load_formulation(path)
     assert cfg.name == "minimal"
-    assert (cfg.kappa, cfg.null_space_gain, cfg.k_to, cfg.K_act) == (2.0, 1.0, 1.0, 1.0)
+    assert (cfg.kappa, cfg.null_space_gain, cfg.k_to, cfg.K_act) == (8.0, 1.0, 1.0, 1.0)
     assert cfg.solver == "qpsolvers:daqp" and cfg.fallback == "pinv"
     assert cfg.K_matrix(3).tolist() == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 

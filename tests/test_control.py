@@ -354,3 +354,21 @@ def test_objective_gradient_matches_finite_differences(silo4_model, parts):
                 return evaluate_objective(m, p2, 1.3, K).f
             fd = (f(h) - f(-h)) / (2 * h)
             assert abs(fd - obj.grad_act[k]) < 1e-6 * max(1.0, abs(fd))
+
+
+def test_qp_bounds_the_wheel_command_that_pinv_exceeds(silo4_model, parts):
+    """Rolling at 1 m/s asks each wheel ~16.7 rad/s, beyond its 600 deg/s: the wheel command
+    (``end.vx / r``, made after the solve) is bounded by the ``joint_velocity`` wheel row."""
+    m = silo4_model
+    pb = random_problem(m, parts, np.random.default_rng(2), "rolling", "rolling", spread=0.05,
+                        rate=0.0)
+    Y = pb.system.part.vector({"body.x": 1.0}, "Y")
+    pb = dataclasses.replace(pb, Y_rate=Y, E=np.zeros_like(Y))
+    wheels = [li.wheel for li in m.legs]
+    v = m.velocity[wheels]
+    ref = _pinv_ref(m).step(pb)
+    assert np.max(np.abs(ref.qj_dot[wheels]) / v) > 1.2
+    r = make_controller(m, load_formulation("qp_qpsolvers_daqp")).step(pb)
+    assert r.status == "solved"
+    assert np.all(np.abs(r.qj_dot[wheels]) <= v + 1e-7)
+    assert any("wheel" in a for a in r.active)

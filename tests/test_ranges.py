@@ -168,7 +168,7 @@ CASES: dict[str, Case] = {
                         "terrain.file", ("huge.csv: heights: value 1e+300 at row 0, column 2 "
                                          "outside the range [-10.0, 10.0] m",)),
     # ------------------------------------------------------------------ formulations
-    "kappa": Case("qp", "kappa = 2.0", "kappa = 1e300", F, "gains.kappa",
+    "kappa": Case("qp", "kappa = 8.0", "kappa = 1e300", F, "gains.kappa",
                   ("got 1e+300", "(range [0.0, 1000.0] 1/s)")),
     "null_space": Case("qp", "null_space = 1.0", "null_space = 1e9", F, "gains.null_space",
                        ("(range [0.0, 1000.0] 1/s)",)),

@@ -80,13 +80,14 @@ def test_switches_map_onto_the_built_in_rows_in_stacking_order():
     qp = qp_config("qpsolvers:daqp", inequalities=True, slack=True).qp
     qp = dataclasses.replace(qp, lambda_min=0.05, tip_recovery=3.0, limit_margin=0.01)
     assert qp.constraint_rows() == (
-        JointVelocityRow("actuated"), JointPositionRow("actuated", 0.01),
+        JointVelocityRow("actuated"), JointVelocityRow("wheel"), JointPositionRow("actuated", 0.01),
         JointVelocityRow("passive"), JointPositionRow("passive", 0.01), TipOverRow(0.05, 3.0))
     assert qp_config("qpsolvers:daqp", inequalities=False, slack=True).qp.constraint_rows() == ()
 
 
 def test_listed_rows_give_exactly_the_qp_of_the_switches(silo4_model, parts):
     rows = [{"kind": "joint_velocity", "joints": "actuated"},
+            {"kind": "joint_velocity", "joints": "wheel"},
             {"kind": "joint_position", "joints": "actuated", "margin": 0.01},
             {"kind": "joint_velocity", "joints": "passive"},
             {"kind": "joint_position", "joints": "passive", "margin": 0.01},
@@ -158,6 +159,7 @@ def test_a_row_switch_with_listed_rows_is_an_error_naming_the_field():
     ({"kind": "tip_over", "lambda_min": 1.5}, "qp.rows[0].lambda_min"),
     ({"kind": "joint_position", "margin": -0.1}, "qp.rows[0].margin"),
     ({"kind": "joint_velocity", "joints": "all"}, "qp.rows[0].joints"),
+    ({"kind": "joint_position", "joints": "wheel"}, "qp.rows[0].joints"),
     ({"kind": "tip_over", "lambda": 0.1}, "qp.rows[0].lambda"),
     ({"lambda_min": 0.1}, "qp.rows[0].kind"),
 ])

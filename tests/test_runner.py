@@ -32,16 +32,25 @@ def test_short_bump_metrics_within_bounds(short_runs, formulation):
     res = short_runs[formulation]
     m = res.metrics
     # honest status, and on short_bump every validity check holds: no leg end in the
-    # ground, no carrying contact hovering, no one-step jump, no rate or position violation
+    # ground, no carrying contact hovering, no one-step jump, no position violation; the QP
+    # bounds the joint rates, the paper's law does not (at kappa = 8 its knee asks up to
+    # ~1.03x its limit in a few steps of the body shift, which the actuator saturates)
     info = json.loads((res.out_dir / "run.json").read_text())
-    assert res.status == info["status"] == m["status"] == "completed"
-    assert info["violations"] == [] and m["violations"] == []
+    if formulation.startswith("qp"):
+        assert res.status == info["status"] == m["status"] == "completed"
+        assert info["violations"] == [] and m["violations"] == []
+        assert m["rate_violation_steps"] == 0
+    else:
+        assert res.status == info["status"] == m["status"] in ("completed",
+                                                                "completed:violations")
+        assert set(info["violations"]) == set(m["violations"]) <= {"rate_violations"}
+        assert m["rate_violation_steps"] <= 30 and m["rate_worst_ratio"] <= 1.2
     assert info["not_checked"] == []
     assert (res.out_dir / "metrics.json").exists()
     assert not res.out_dir.with_name(res.out_dir.name + ".partial").exists()
     assert m["max_penetration_m"] <= 0.002 and m["max_hover_m"] <= 0.002
     assert m["max_body_jump_m"] <= 0.005 and m["max_body_jump_rad"] <= math.radians(0.5)
-    assert m["rate_violation_steps"] == 0 and m["limit_violation_steps"] == 0
+    assert m["limit_violation_steps"] == 0
     # the walk sets its own pace (swings as long as the foot speed needs): it covers the path
     # more slowly than the rolling reference would
     assert 0.4 * 30.0 / 400.0 <= m["circle_fraction"] <= 1.05 * 30.0 / 400.0
@@ -100,7 +109,9 @@ def test_flat_ground_rolling_is_level_and_follows_the_circle(tmp_path, formulati
     m = res.metrics
     assert res.status == "completed"
     assert m["time_walking_s"] == 0.0 and m["mode_switches"] == 0
-    assert m["max_roll_deg"] < 1e-3 and m["max_pitch_deg"] < 1e-3  # level: < 2e-5 rad
+    # level: < 3.5e-5 rad (the pinv law's one-step-old unknown estimate (19)-(20) tilts the
+    # body by 1.0e-3 deg at kappa = 8, 0.46e-3 deg at kappa = 2)
+    assert m["max_roll_deg"] < 2e-3 and m["max_pitch_deg"] < 2e-3
     assert m["path_error_max_m"] < 0.02
     assert m["circle_fraction"] == pytest.approx(6.0 / 400.0, rel=0.05)
 

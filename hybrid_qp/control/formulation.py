@@ -10,7 +10,7 @@ the file, the field, the value and the range)::
     partitions = "default"           # "default", "paper", or a path to a partitions TOML
                                      # (relative: to this file's directory)
     [gains]
-    kappa = 2.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
+    kappa = 8.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
     null_space = 1.0                 # k in the null-space step -k (I - A#A) Gamma, eq. (12);
                                      # [0, 1e3] 1/s
     [objective]                      # eq. (17): k_to Lambda_to + dX_act' K_act dX_act
@@ -31,7 +31,8 @@ the file, the field, the value and the range)::
     free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables;
                                      # [1, 1e6] rad/s or m/s
     # the constraint rows, as switches (a fixed set, in this order):
-    velocity_limits = true           # |X_act| <= velocity limit
+    velocity_limits = true           # |X_act| <= velocity limit, and each unknown wheel
+                                     # rolling rate |end.vx| <= r * the wheel's limit
     position_limits = true           # q + dt X_act within [lower + margin, upper - margin]
     passive_limits = true            # unknown passive joints kept in their limits too
     tip_over = true                  # linearised lambda_i(t + dt) >= lambda_min
@@ -62,9 +63,10 @@ switches above may be given)::
     recovery = 2.0
 
 The switches map onto exactly these rows: ``velocity_limits`` -> ``joint_velocity``
-(actuated), ``position_limits`` -> ``joint_position`` (actuated, ``margin = limit_margin``),
-``passive_limits`` -> ``joint_velocity`` + ``joint_position`` (passive), ``tip_over`` ->
-``tip_over`` (``lambda_min``, ``recovery = tip_recovery``). ``qp.rows = []`` lists no row.
+(actuated) + ``joint_velocity`` (wheel), ``position_limits`` -> ``joint_position``
+(actuated, ``margin = limit_margin``), ``passive_limits`` -> ``joint_velocity`` +
+``joint_position`` (passive), ``tip_over`` -> ``tip_over`` (``lambda_min``,
+``recovery = tip_recovery``). ``qp.rows = []`` lists no row.
 The rows' options have their ranges in their modules (:mod:`hybrid_qp.control.rows`).
 """
 
@@ -163,7 +165,7 @@ class QPConfig:
             return self.rows
         rows: list[ConstraintRow] = []
         if self.velocity_limits:
-            rows.append(JointVelocityRow("actuated"))
+            rows += [JointVelocityRow("actuated"), JointVelocityRow("wheel")]
         if self.position_limits:
             rows.append(JointPositionRow("actuated", self.limit_margin))
         if self.passive_limits:
@@ -180,7 +182,7 @@ class FormulationConfig:
     name: str
     kind: str
     partitions: str = "default"
-    kappa: float = 2.0
+    kappa: float = 8.0
     null_space_gain: float = 1.0
     k_to: float = 1.0
     K_act: Any = 1.0
@@ -235,7 +237,7 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     partitions = _partitions_spec(f, Path(str(source)).parent if str(source) != "<dict>"
                                   else None)
     g = f.table("gains", {})
-    kappa = g.float("kappa", 2.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
+    kappa = g.float("kappa", 8.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
     k_ns = g.float("null_space", 1.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
     g.check_unknown(["kappa", "null_space"])
     o = f.table("objective", {})

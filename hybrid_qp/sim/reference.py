@@ -6,10 +6,17 @@ coordinates: body quantities in W / Euler angles, leg-end quantities in E_i (a d
 velocity ``v_W`` of a leg-end becomes ``R_W_Ei^T v_W``).
 
 Rolling (wheels): each wheel's contact point moves with the path frame (a rigid motion at the
-path speed and yaw rate); its height follows the terrain map (``E`` = map height - contact
-height; the same height feedback holds walking's stance feet on the ground); its heading
+path speed and yaw rate); its height follows the terrain map (feed-forward ``v_z`` from the
+map's slope; ``E`` = minus the gap of its contact above the map, the contact being the disc's
+lowest point, the one the plant has (:mod:`hybrid_qp.sim.plant.clearance`), not the leg-end
+origin, which on a slope sits off the rim contact; the same height feedback holds walking's
+stance feet on the ground); its heading
 follows the tangent of its own circle with a lateral correction ``atan(k_lat * radial_error)``
-(steering through the shoulders: no lateral wheel slip is commanded). Walking: stance feet
+(steering through the shoulders: no lateral wheel slip is commanded); the heading error fed
+back is clipped to ``max_heading_error`` so that a wheel left misaligned by a walk is
+steered onto its tangent at ``kappa * max_heading_error`` rather than at a rate beyond the
+shoulders' limits (which made the QP's known rows infeasible at walk -> roll switches with
+kappa = 8). Walking: stance feet
 have zero rates and their contact's gap above the map (a wheel's lowest disc point, the
 contact the plant has too) as the height error; the swing foot follows the gait's swing
 trajectory; the body follows the gait's body reference. Body roll and pitch are levelled
@@ -52,6 +59,7 @@ class ReferenceContext:
         body_height: Desired body height above the mean contact height [m] (used when
             ``body.z`` is desired/known): the scenario's, or the robot's nominal one.
         k_lat: Lateral-error steering gain [1/m].
+        max_heading_error: Largest wheel heading error fed back [rad].
     """
 
     path: CirclePath
@@ -60,6 +68,7 @@ class ReferenceContext:
     longitudinal: dict[str, float]
     body_height: float
     k_lat: float = 5.0
+    max_heading_error: float = 0.1
 
 
 def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
@@ -126,7 +135,9 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
                           path.velocity(t)[1] + yaw_rate * r[0], 0.0])
             gx, gy = ctx.terrain_map.gradient(p[0], p[1])
             v[2] = gx * v[0] + gy * v[1]
-            e = np.array([0.0, 0.0, float(ctx.terrain_map.height(p[0], p[1])) - p[2]])
+            if clear is None:
+                clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
+            e = np.array([0.0, 0.0, -float(clear[i])])
             # heading of the rolling axis x_E towards the tangent of its circle
             c = np.asarray(path.center)
             rad = p[:2] - c
@@ -140,6 +151,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             err = float(wrap_angle(psi_t - psi_E))
             if abs(err) > math.pi / 2:  # x_E points backwards on this leg
                 err = float(wrap_angle(err + math.pi))
+            err = min(max(err, -ctx.max_heading_error), ctx.max_heading_error)
             w = np.array([0.0, 0.0, yaw_rate])
             ew = np.array([0.0, 0.0, err])
             _set_leg(rates, errors, leg, R, v, e, w, ew)

@@ -148,7 +148,7 @@ class Simulation:
         self.ctx = ReferenceContext(
             path=scenario.path, terrain_map=scenario.terrain.planned, lateral=lateral,
             longitudinal={k: float(v[0]) for k, v in self.nominal_B.items()},
-            k_lat=scenario.k_lat,
+            k_lat=scenario.k_lat, max_heading_error=scenario.max_heading_error,
             body_height=scenario.body_height or -float(np.mean(
                 [v[2] for v in self.nominal_B.values()])))
         self.gait = CrawlGait(scenario.path, scenario.terrain.planned, self.nominal_B,

@@ -29,7 +29,8 @@ value and the range)::
                  radians(a_deg)^2), lookahead [0, 100] m, lookahead_threshold [0, 10] m,
                  enabled
     [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot's nominal
-                 height at q0)
+                 height at q0), max_heading_error [0, pi/2] rad (0.1; the wheel heading
+                 error fed back, hybrid_qp.sim.reference)
     [faults]     imu_noise_deg [0, 45] deg, wheel_slip [0, 1) (fraction of rotation lost),
                  wheel_slip_noise [0, 1], seed [0, 2^32 - 1],
                  [faults.stuck_joint] joint = "leg2/knee" (a joint of the robot),
@@ -126,6 +127,7 @@ class Scenario:
     faults: FaultConfig = field(default_factory=FaultConfig)
     k_lat: float = 5.0
     body_height: float | None = None
+    max_heading_error: float = 0.1
     source: str = "<dict>"
     validity: ValidityThresholds = field(default_factory=ValidityThresholds)
 
@@ -240,14 +242,16 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     k_lat = r.float("k_lat", 5.0, min=0.0, max=1e3, unit="1/m")
     bh = (r.float("body_height", min=0.0, strict_min=True, max=10.0, unit="m")
           if r.has("body_height") else None)
-    r.check_unknown(["k_lat", "body_height"])
+    max_heading = r.float("max_heading_error", 0.1, min=0.0, max=math.pi / 2, unit="rad")
+    r.check_unknown(["k_lat", "body_height", "max_heading_error"])
     faults = _faults(f.table("faults", {}), desc)
     validity = _validity(f.table("validity", {}))
     f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
                      "gait", "switching", "reference", "faults", "validity", "description"])
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
-                    k_lat=k_lat, body_height=bh, source=str(source), validity=validity)
+                    k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
+                    source=str(source), validity=validity)
 
 
 def _validity(v: Fields) -> ValidityThresholds:

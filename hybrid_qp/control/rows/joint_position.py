@@ -9,8 +9,8 @@ bound on the side of the measured ``q`` (below ``lower + margin``: the upper one
 after ``joint_velocity``, a joint already beyond a limit moves back at its velocity limit
 (bound rows stack with priority to the earlier row: :mod:`~hybrid_qp.control.rows.base`).
 
-Options: ``joints = "actuated" | "passive"``, ``margin`` [rad or m] in
-[0, MAX_LIMIT_MARGIN = 1].
+Options: ``joints = "actuated" | "passive"`` (a wheel has no position limit), ``margin``
+[rad or m] in [0, MAX_LIMIT_MARGIN = 1].
 Parameters: ``q``, ``lower``, ``upper`` (n, 1) [rad or m] of the bounded joints, ``dt`` (1, 1)
 the control period [s].
 """
@@ -41,7 +41,7 @@ class JointPositionRow(JointSetRow):
 
     @classmethod
     def from_options(cls, f: Fields) -> JointPositionRow:
-        return cls(joints=cls.joints_option(f),
+        return cls(joints=cls.joints_option(f, ("actuated", "passive")),
                    margin=f.float("margin", 0.0, min=0.0, max=MAX_LIMIT_MARGIN,
                                   unit="rad or m"))
 

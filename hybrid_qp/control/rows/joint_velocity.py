@@ -1,7 +1,8 @@
 """Row ``joint_velocity``: ``|X_j| <= v_j``, the velocity limit of each joint of a set.
 
-Options: ``joints = "actuated" | "passive"`` (:mod:`~hybrid_qp.control.rows.joint_set`).
-Parameters: ``v`` (n, 1) the velocity limits [rad/s or m/s] of the bounded joints.
+Options: ``joints = "actuated" | "passive" | "wheel"`` (:mod:`~hybrid_qp.control.rows.joint_set`).
+Parameters: ``v`` (n, 1) the velocity limits [rad/s or m/s] of the bounded joints; for the
+``"wheel"`` set the limit of the rolling rate, ``r * v_wheel`` [m/s].
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from hybrid_qp.config import Fields
 from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
@@ -30,7 +32,11 @@ class JointVelocityRow(JointSetRow):
         cols, joints = self.columns(ctx)
         n = len(cols)
         layout = RowLayout(n, (("v", (n, 1)),), tuple(cols))
-        return RowStep(layout, {"v": ctx.model.velocity[joints]},
+        v = np.asarray(ctx.model.velocity[joints], dtype=float)
+        if self.joints == "wheel":
+            wheel_radius = {li.wheel: li.limb.end.radius for li in ctx.model.legs}
+            v = v * np.array([wheel_radius[j] for j in joints])
+        return RowStep(layout, {"v": v},
                        [ctx.model.joint_names[j] for j in joints])
 
     def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Bounds:
