@@ -24,7 +24,11 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   ``fraction_completed``: the simulated time over the planned ``run.json["duration"]``
   (1 for a run that ran to its end, less for a tip-over or an interruption).
 * **Tip-over.** A row with ``margin = min_i lambda_i < 0``; an event is a maximal run of
-  such rows.
+  such rows. ``mean_margin``: the mean of the finite margins; ``time_below_margin_s``: the
+  time [s] with ``margin < MARGIN_REPORT`` (0.02, the shipped formulations' ``lambda_min``).
+* **Null space** (``null_space_norm_max``, ``null_space_norm_mean``): the largest and mean
+  ``|(I - A# A) X0|`` (:mod:`hybrid_qp.control.null_space`) over the rows that log it (None
+  when no row does); ``null_space_tip_norm_max``: the largest tip-over part ``|X_to|``.
 * **Solver status.** A step is OK when its status starts with ``"solved"`` (OSQP,
   proxsuite, CasADi: ``solved``, ``solved_inaccurate``) or equals one of
   :data:`hybrid_qp.control.base.OK_STATUSES` (:func:`~hybrid_qp.control.base.status_ok`)
@@ -99,6 +103,9 @@ __all__ = [
 
 SLACK_USE_TOL = 1e-6
 """A row uses slack when its ``slack_max`` exceeds this [-] (solver round-off below it)."""
+
+MARGIN_REPORT = 0.02
+"""The margin below which ``time_below_margin_s`` counts [-] (the shipped ``lambda_min``)."""
 
 
 @dataclass(frozen=True)
@@ -431,6 +438,15 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
     fin = np.isfinite(run.margin)
     m["t_min_margin_s"] = (float(run.t[np.flatnonzero(fin)[np.argmin(run.margin[fin])]])
                            if fin.any() else None)
+    m["mean_margin"] = float(np.mean(run.margin[fin])) if fin.any() else None
+    m["time_below_margin_s"] = float(run.dt * np.sum(fin & (np.where(fin, run.margin, 1.0)
+                                                            < MARGIN_REPORT)))
+    ns = _column(run, "null_space_norm")
+    m["null_space_norm_max"] = _max(ns) if ns is not None else None
+    ns_f = _finite(ns) if ns is not None else np.zeros(0)
+    m["null_space_norm_mean"] = float(ns_f.mean()) if ns_f.size else None
+    nt = _column(run, "null_space_tip_norm")
+    m["null_space_tip_norm_max"] = _max(nt) if nt is not None else None
     m["min_force_angle"] = _min(run.force_angle)
     m["max_Lambda_to"] = _max(run.Lambda_to)
     tip = fin & (np.where(fin, run.margin, 0.0) < 0.0)

@@ -46,7 +46,7 @@ def test_pinv_solution_solves_eq_11_and_uses_the_null_space(silo4_model, parts, 
     rng = np.random.default_rng(1)
     for mode, phase in PHASES:
         pb = random_problem(silo4_model, parts, rng, mode, phase)
-        X, Y_cmd, obj, cond, res = pinv_ctrl.solve(pb)
+        X, Y_cmd, obj, cond, res, ns = pinv_ctrl.solve(pb)
         A, b = pb.system.A, pb.system.B @ Y_cmd
         assert res < 1e-10 and cond < 1e4
         # the null-space part is the projection of X0 = -k (grad, 0)
@@ -54,6 +54,8 @@ def test_pinv_solution_solves_eq_11_and_uses_the_null_space(silo4_model, parts, 
         X0 = -pinv_ctrl.cfg.null_space_gain * np.concatenate(
             [obj.grad_act, np.zeros(pb.system.part.n_u)])
         np.testing.assert_allclose(X - A_p @ b, (np.eye(A.shape[1]) - A_p @ A) @ X0, atol=1e-12)
+        np.testing.assert_allclose(ns.X0, X0, atol=1e-15)
+        assert ns.norm == pytest.approx(np.linalg.norm(X - A_p @ b), rel=1e-9, abs=1e-15)
         # minimum |X - X0| among the solutions: X - X0 lies in the row space of A
         N = np.eye(A.shape[1]) - A_p @ A
         assert np.max(np.abs(N @ (X - X0))) < 1e-10

@@ -233,6 +233,23 @@ def test_infeasible_not_found(name: str) -> None:
     assert sol.status not in ("solved", "Solved", "PROXQP_SOLVED", "PIQP_SOLVED")
 
 
+def test_proxqp_closest_feasible_counts_only_when_it_is_feasible() -> None:
+    """``primal_infeasibility_solving``: on an infeasible QP ProxQP returns the closest
+    feasible problem's solution with the CLOSEST_PRIMAL_FEASIBLE status, a verified status
+    (its spec): the primal-residual check still fails it. On a feasible QP it is the QP's
+    solution."""
+    opts = {"eps_abs": 1e-10, "eps_rel": 0.0, "primal_infeasibility_solving": True}
+    # x0 <= -1 inside the box [0, 1]^3: the closest feasible point is 0.5 away
+    infeasible = QPProblem(np.eye(3), np.ones(3), G=np.array([[1.0, 0.0, 0.0]]),
+                           h=np.array([-1.0]), lb=np.zeros(3), ub=np.ones(3))
+    sol = make_solver("qpsolvers:proxqp", opts).solve(infeasible)
+    assert sol.status == "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE"
+    assert sol.extras["backend_success"] is True and sol.found is False
+    assert sol.primal_residual == pytest.approx(0.5, abs=1e-6)
+    ok = make_solver("qpsolvers:proxqp", opts).solve(box_qp().problem)
+    assert ok.found and np.max(np.abs(ok.x - box_qp().x)) < 1e-7
+
+
 @pytest.mark.parametrize("name", ITERATION_LIMITED)
 def test_iteration_limit_passthrough(name: str) -> None:
     """One iteration cannot solve the random QP (quadprog, exact, can): found=False."""

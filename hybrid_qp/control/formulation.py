@@ -7,7 +7,8 @@ the file, the field, the value and the range)::
     name = "qp_qpsolvers_daqp"       # a name (hybrid_qp.config): no separators, '..', NUL
     description = "..."              # optional text, at most 10000 characters
     formulation = "qp"               # "pinv" (the paper's law), "qp", or a registered name
-    partitions = "default"           # "default", "paper", or a path to a partitions TOML
+    partitions = "default"           # "default", "paper", "tipover" (<robot>.<name>.
+                                     # partitions.toml), or a path to a partitions TOML
                                      # (relative: to this file's directory)
     [gains]
     kappa = 8.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
@@ -17,6 +18,10 @@ the file, the field, the value and the range)::
     k_to = 1.0                       # [0, 1e6]
     K_act = 1.0                      # scalar or list (n_a) diagonal in [0, 1e6], or an
                                      # n_a x n_a PSD matrix with entries in [-1e6, 1e6]
+    step = "gradient"                # the null-space step X0 (hybrid_qp.control.null_space):
+                                     # "gradient" (eq. 13, the paper's) or "margin_rate"
+    margin_target = 0.1              # margin_rate: the margin the step restores; [0, 1]
+    max_rate = 0.5                   # margin_rate: cap on |X_to| [rad/s or m/s]; (0, 100]
     [pinv]
     damping = 0.0                    # damped pseudo-inverse A'(AA' + mu^2 I)^-1 [same units
                                      # as A]; [0, 100]
@@ -80,6 +85,7 @@ import numpy as np
 
 from hybrid_qp.config import Fields, is_path_spec, read_toml, resolve_named_file, resolve_relative
 from hybrid_qp.control.base import formulation_names
+from hybrid_qp.control.null_space import NULL_SPACE_STEPS
 from hybrid_qp.control.rows import (
     MAX_LIMIT_MARGIN,
     MAX_RECOVERY,
@@ -120,7 +126,7 @@ MIN_FREE_BOUND, MAX_FREE_BOUND = 1.0, 1e6
 """Range of ``qp.free_bound`` [rad/s or m/s]: below a joint's speed every step would fail."""
 MIN_PRIMAL_TOL, MAX_PRIMAL_TOL = 1e-14, 1e-1
 """Range of ``solver.primal_tol``."""
-PARTITION_NAMES = ("default", "paper")
+PARTITION_NAMES = ("default", "paper", "tipover")
 """The shipped partitions a formulation names without a path."""
 
 #: The ``[qp]`` switches that stand for constraint rows (module docstring).
@@ -186,6 +192,9 @@ class FormulationConfig:
     null_space_gain: float = 1.0
     k_to: float = 1.0
     K_act: Any = 1.0
+    null_space_step: str = "gradient"
+    margin_target: float = 0.1
+    null_space_max_rate: float = 0.5
     damping: float = 0.0
     unknown_estimate: str = "previous"
     qp: QPConfig = field(default_factory=QPConfig)
@@ -253,7 +262,11 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
                                                  max=MAX_WEIGHT))
     else:
         K_act = tuple(o.vector("K_act", min=0.0, max=MAX_WEIGHT))
-    o.check_unknown(["k_to", "K_act"])
+    ns_step = o.str("step", "gradient", choices=NULL_SPACE_STEPS)
+    margin_target = o.float("margin_target", 0.1, min=0.0, max=1.0)
+    max_rate = o.float("max_rate", 0.5, min=0.0, strict_min=True, max=100.0,
+                       unit="rad/s or m/s")
+    o.check_unknown(["k_to", "K_act", "step", "margin_target", "max_rate"])
     p = f.table("pinv", {})
     damping = p.float("damping", 0.0, min=0.0, max=MAX_DAMPING)
     unk = p.str("unknown_estimate", "previous", choices=("previous", "current"))
@@ -300,7 +313,9 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     f.check_unknown(["name", "formulation", "partitions", "gains", "objective", "pinv", "qp",
                      "solver", "description"])
     return FormulationConfig(name=name, kind=kind, partitions=partitions, kappa=kappa,
-                             null_space_gain=k_ns, k_to=k_to, K_act=K_act, damping=damping,
+                             null_space_gain=k_ns, k_to=k_to, K_act=K_act,
+                             null_space_step=ns_step, margin_target=margin_target,
+                             null_space_max_rate=max_rate, damping=damping,
                              unknown_estimate=unk, qp=qp, solver=solver,
                              solver_options=dict(options), primal_tol=primal_tol,
                              fallback=fallback, source=str(source))

@@ -57,6 +57,7 @@ class ObjectiveValue:
         margin: ``min lambda_i``.
         grad_act: (n_a,) ``df/dX_act``.
         D_z: (m, n_z) ``d lambda / dt = D_z z`` (for the QP's tip-over rows).
+        grad_posture: (n_a,) the ``K_act`` part of ``grad_act``, ``2 K_act dX_act``.
     """
 
     f: float
@@ -65,6 +66,7 @@ class ObjectiveValue:
     margin: float
     grad_act: np.ndarray
     D_z: np.ndarray
+    grad_posture: np.ndarray | None = None
 
 
 def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: float,
@@ -78,14 +80,16 @@ def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: fl
     if len(problem.contact_legs) < 3:  # no support polygon: no tip-over term or rows
         n_z = problem.system.M.shape[1]
         return ObjectiveValue(f=f, Lambda_to=float("nan"), lambdas=np.zeros(0),
-                              margin=float("nan"), grad_act=grad, D_z=np.zeros((0, n_z)))
+                              margin=float("nan"), grad_act=grad, D_z=np.zeros((0, n_z)),
+                              grad_posture=grad)
     rates = stability_rates(model, problem.qj, problem.R_world_B, problem.contact_legs)
     V = z_to_velocity(problem, model.n_joints)
     D_z = rates.D @ V
     dLam = np.asarray(rates.dLambda)
+    posture = grad
     grad = grad + k_to * dLam[6 + act_j]
     f += k_to * float(rates.Lambda_to)
     lam = np.asarray(rates.lambdas)
     return ObjectiveValue(f=f, Lambda_to=float(rates.Lambda_to), lambdas=lam,
                           margin=float(np.min(lam)) if lam.size else float("-inf"),
-                          grad_act=grad, D_z=D_z)
+                          grad_act=grad, D_z=D_z, grad_posture=posture)

@@ -31,10 +31,11 @@ from hybrid_qp.control.base import (
 )
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
+from hybrid_qp.control.null_space import NullSpaceStep, null_space_step
 from hybrid_qp.control.objective import ObjectiveValue, evaluate_objective
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["PinvController", "pinv", "null_space_step", "ILL_CONDITIONED"]
+__all__ = ["PinvController", "pinv", "free_vector", "ILL_CONDITIONED"]
 
 ILL_CONDITIONED = 1e8
 
@@ -58,9 +59,14 @@ def pinv(A: np.ndarray, damping: float = 0.0) -> tuple[np.ndarray, float]:
     return (Vt.T * inv) @ U.T, cond
 
 
-def null_space_step(obj: ObjectiveValue, n_u: int, gain: float) -> np.ndarray:
-    """``X0 = -k Gamma`` with ``Gamma = (df/dX_act, 0_{n_u})`` (13)."""
-    return -gain * np.concatenate([obj.grad_act, np.zeros(n_u)])
+def free_vector(cfg: FormulationConfig, problem: ControlProblem, obj: ObjectiveValue,
+                A_pinv: np.ndarray) -> NullSpaceStep:
+    """The free vector ``X0`` of (12) the formulation asks for
+    (:mod:`hybrid_qp.control.null_space`), at this step's ``A`` and its pseudo-inverse."""
+    sys = problem.system
+    return null_space_step(obj, sys.A, A_pinv, sys.part.n_a, np.asarray(sys.part.X),
+                           kind=cfg.null_space_step, gain=cfg.null_space_gain, k_to=cfg.k_to,
+                           margin_target=cfg.margin_target, max_rate=cfg.null_space_max_rate)
 
 
 class PinvController:
@@ -91,8 +97,9 @@ class PinvController:
         return self._K[n_a]
 
     def solve(self, problem: ControlProblem
-              ) -> tuple[np.ndarray, np.ndarray, ObjectiveValue, float, float]:
-        """Eq. (12): ``(X*, Y_cmd, objective, cond(A), eq. residual)`` without (19)-(20).
+              ) -> tuple[np.ndarray, np.ndarray, ObjectiveValue, float, float, NullSpaceStep]:
+        """Eq. (12): ``(X*, Y_cmd, objective, cond(A), eq. residual, free vector)`` without
+        (19)-(20).
 
         Raises:
             numpy.linalg.LinAlgError: the SVD failed, or an injected ``fail``/``max_iter``.
@@ -106,12 +113,12 @@ class PinvController:
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         A, b = sys.A, sys.B @ Y_cmd
         A_pinv, cond = pinv(A, self.cfg.damping)
-        X0 = null_space_step(obj, part.n_u, self.cfg.null_space_gain)
-        X = A_pinv @ b + X0 - A_pinv @ (A @ X0)
+        ns = free_vector(self.cfg, problem, obj, A_pinv)
+        X = A_pinv @ b + ns.X0 - A_pinv @ (A @ ns.X0)  # = A# b + N X0, as (12) is written
         res = float(np.max(np.abs(A @ X - b))) if b.size else 0.0
         if fault == "nan":
             X = np.full_like(X, np.nan)
-        return X, Y_cmd, obj, cond, res
+        return X, Y_cmd, obj, cond, res, ns
 
     def step(self, problem: ControlProblem) -> StepResult:
         """One control step. A failed or non-finite solve is reported, never raised: the
@@ -125,9 +132,10 @@ class PinvController:
         extras: dict[str, float] = {}
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         try:
-            X, _, obj, cond, _ = self.solve(problem)
+            X, _, obj, cond, _, ns = self.solve(problem)
             extras = {"cond_A": cond, "objective": obj.f, "margin": obj.margin,
-                      "Lambda_to": obj.Lambda_to}
+                      "Lambda_to": obj.Lambda_to, "null_space_norm": ns.norm,
+                      "null_space_tip_norm": ns.tip_norm, "tip_rate": ns.tip_rate}
             x_unk_now = X[n_a:]
             prev = self._prev_unk.get(key) if self._last_key == key else None
             if self.cfg.unknown_estimate == "previous" and prev is not None \

@@ -50,12 +50,13 @@ from hybrid_qp.control.base import (
 )
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
+from hybrid_qp.control.null_space import NullSpaceStep
 from hybrid_qp.control.objective import (
     ObjectiveValue,
     actuated_joint_indices,
     evaluate_objective,
 )
-from hybrid_qp.control.pinv import PinvController, null_space_step
+from hybrid_qp.control.pinv import PinvController, free_vector, pinv
 from hybrid_qp.control.rows import (
     Bounds,
     ConstraintRow,
@@ -217,6 +218,7 @@ class BuiltQP:
     row_names: list[str]
     bound_names: list[str]
     build_time: float
+    null_space: NullSpaceStep | None = None
 
 
 def injected_solution(kind: str, n: int, solver: str) -> QPSolution:
@@ -272,7 +274,8 @@ class QPController:
         part = sys.part
         obj = evaluate_objective(model, problem, cfg.k_to, self._pinv.K(part.n_a))
         Y_cmd = problem.Y_rate + cfg.kappa * problem.E
-        X0 = null_space_step(obj, part.n_u, cfg.null_space_gain)
+        ns = free_vector(cfg, problem, obj, pinv(sys.A)[0])
+        X0 = ns.X0
         n_X, n_eq = sys.A.shape[1], sys.A.shape[0]
         ctx = RowContext(model, problem, obj, Y_cmd)
         steps = [row.numeric(ctx) for row in self.rows]
@@ -291,8 +294,8 @@ class QPController:
         ineq = st.n_ineq > 0
         prob = QPProblem(P=H, q=c, A=C[:n_eq], b=sys.B @ Y_cmd, G=C[n_eq:] if ineq else None,
                          h=h if ineq else None, lb=lb, ub=ub)
-        return (BuiltQP(prob, n_X, st.n_s, row_names, bound_names, time.perf_counter() - t0),
-                Y_cmd, obj)
+        return (BuiltQP(prob, n_X, st.n_s, row_names, bound_names, time.perf_counter() - t0,
+                        ns), Y_cmd, obj)
 
     def _solve(self, prob: QPProblem, warm: np.ndarray | None) -> QPSolution:
         """The backend's solve, or the injected fault the hook asks for."""
@@ -307,6 +310,7 @@ class QPController:
         key = (part.mode, part.phase)
         built, Y_cmd, obj = self.build(problem)
         prob = built.problem
+        ns = built.null_space
         warm = self._warm.get(key)
         if warm is not None and warm.shape[0] != prob.P.shape[0]:
             warm = None
@@ -361,7 +365,11 @@ class QPController:
                           active=active, eq_residual=sys.residual(X, Y_cmd),
                           extras={"objective": obj.f, "margin": obj.margin,
                                   "Lambda_to": obj.Lambda_to, "iterations": sol.iterations,
-                                  "solver_status": sol.status, "slack_max": slack_max})
+                                  "solver_status": sol.status, "slack_max": slack_max,
+                                  "null_space_norm": ns.norm if ns is not None else np.nan,
+                                  "null_space_tip_norm": (ns.tip_norm if ns is not None
+                                                          else np.nan),
+                                  "tip_rate": ns.tip_rate if ns is not None else np.nan})
 
 
 register_formulation("qp", QPController)

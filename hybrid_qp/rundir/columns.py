@@ -101,6 +101,12 @@ COLUMNS: tuple[Column, ...] = (
            "body rotation this step beyond the commanded one (StepResult.body_twist)", ".3e"),
     Column("slack_max", "slack_max", "float", "-",
            "largest |slack| of the QP's soft rows (NaN: the formulation has none)", ".3e"),
+    Column("null_space_norm", "null_space_norm", "float", "-",
+           "|(I - A# A) X0|, the size of the null-space step (2-norm over X: rad/s, m/s; NaN: "
+           "not reported)", ".3e"),
+    Column("null_space_tip_norm", "null_space_tip_norm", "float", "-",
+           "|X_to|, the tip-over part of the null-space step (margin_rate; NaN: not separate)",
+           ".3e"),
     Column("clearance:{leg}", "clearance", "float", "m",
            "leg end (wheel: its disc's lowest point) above the true terrain; < 0 penetrates",
            ".6f", per="leg"),
@@ -182,6 +188,8 @@ class StepRecord:
     rate_violations: int = field(default=0, kw_only=True)
     rate_worst: float = field(default=0.0, kw_only=True)   # [-]
     rate_saturated: str = field(default="", kw_only=True)  # joint names, space-separated
+    null_space_norm: float = field(default=float("nan"), kw_only=True)
+    null_space_tip_norm: float = field(default=float("nan"), kw_only=True)
 
 
 def describe_columns() -> str:

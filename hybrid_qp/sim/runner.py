@@ -42,7 +42,7 @@ import pinocchio as pin
 
 from hybrid_qp.control import make_controller
 from hybrid_qp.control.base import Controller, ControlProblem, StepResult
-from hybrid_qp.control.formulation import FormulationConfig, load_formulation
+from hybrid_qp.control.formulation import PARTITION_NAMES, FormulationConfig, load_formulation
 from hybrid_qp.exceptions import ScenarioError
 from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
 from hybrid_qp.progress import ProgressBar
@@ -62,12 +62,13 @@ TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
 
 
 def resolve_partitions(spec: str, robot: str, model: KinematicsModel) -> Partitions:
-    """``default``: ``<robot>.partitions.toml``; ``paper``: ``<robot>.paper.partitions.toml``."""
+    """``default``: ``<robot>.partitions.toml``; another shipped name ``<name>`` (``paper``,
+    ``tipover``): ``<robot>.<name>.partitions.toml``; else a path."""
     if spec == "default":
         return load_partitions(partitions_path(robot), model)
-    if spec == "paper":
+    if spec in PARTITION_NAMES:
         p = partitions_path(robot)
-        return load_partitions(p.with_name(p.name.replace(".partitions", ".paper.partitions")),
+        return load_partitions(p.with_name(p.name.replace(".partitions", f".{spec}.partitions")),
                                model)
     return load_partitions(spec, model)
 
@@ -309,6 +310,9 @@ class Simulation:
                         rate_worst=ps.rate_worst, rate_saturated=" ".join(ps.rate_saturated),
                         jump_m=jump_m, jump_rad=jump_rad,
                         slack_max=float(result.extras.get("slack_max", np.nan)),
+                        null_space_norm=float(result.extras.get("null_space_norm", np.nan)),
+                        null_space_tip_norm=float(result.extras.get("null_space_tip_norm",
+                                                                    np.nan)),
                         clearance=clear.clearance, terrain_z=clear.terrain_z))
                     bar.update(k, f"{mode} margin {tip.margin:+.2f}")
                     if jump_m > thr.discontinuity_m or jump_rad > thr.discontinuity_rad:

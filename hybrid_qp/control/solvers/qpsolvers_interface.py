@@ -140,13 +140,14 @@ class QpsolversSolver(QPSolver):
         extras["obj"] = sol.obj
         read = self.spec.read_status or generic_status
         status, iterations = read(sol)
-        return BackendResult(x=sol.x, success=bool(sol.found), status=status,
-                             iterations=iterations, duals=self._duals(problem, sol),
+        success = bool(sol.found) or status in self.spec.verified_statuses
+        return BackendResult(x=sol.x, success=success, status=status,
+                             iterations=iterations, duals=self._duals(problem, sol, success),
                              extras=extras)
 
     @staticmethod
-    def _duals(problem: QPProblem, sol: qpsolvers.Solution) -> QPDuals | None:
-        if not sol.found:
+    def _duals(problem: QPProblem, sol: qpsolvers.Solution, success: bool) -> QPDuals | None:
+        if not success:
             return None
 
         def pick(v: np.ndarray | None, size: int, present: bool) -> np.ndarray | None:

@@ -41,6 +41,7 @@ MATRIX_FORMATS: tuple[MatrixFormat, ...] = ("dense", "sparse", "either")
 # be silently ignored, so it is rejected.
 _INTERFACE_ONLY: dict[str, Interface] = {
     "read_status": "qpsolvers",
+    "verified_statuses": "qpsolvers",
     "option_names": "qpsolvers",
     "prepare": "qpsolvers",
     "status_map": "casadi",
@@ -89,6 +90,11 @@ class BackendSpec:
             ``error_on_fail=False``) underneath.
         read_status: qpsolvers only: reads ``(status, iterations)`` from the
             ``qpsolvers.Solution``; None: ``"solved"``/``"failed"`` and no count.
+        verified_statuses: qpsolvers only: statuses (as ``read_status`` names them) that count
+            as a backend success although qpsolvers' ``found`` says no; the solution is then
+            accepted only if it passes the primal-residual check (``QPSolver.solve``), as
+            every solution is (e.g. ProxQP's ``PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE`` with
+            ``primal_infeasibility_solving``: on a feasible problem it is the solution).
         option_names: qpsolvers only: returns the option names the backend accepts, for a
             backend that would silently ignore unknown ones (checked in ``make_solver``);
             None: the backend rejects unknown names itself.
@@ -117,6 +123,7 @@ class BackendSpec:
     warm_start: bool = False
     default_options: Mapping[str, Any] = field(default_factory=dict)
     read_status: StatusReader | None = None
+    verified_statuses: frozenset[str] = frozenset()
     option_names: Callable[[], frozenset[str]] | None = None
     prepare: Callable[[], None] | None = None
     status_map: Mapping[int, str] = field(default_factory=dict)

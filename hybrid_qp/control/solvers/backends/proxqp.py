@@ -17,9 +17,16 @@ from hybrid_qp.control.solvers.spec import Accuracy, BackendSpec
 # 1e-7 through CasADi.
 _TIGHT = {"eps_abs": 1e-12, "eps_rel": 0.0, "max_iter": 100_000}
 
+# With ``primal_infeasibility_solving = true`` ProxQP solves the closest feasible problem and
+# says so (``..._CLOSEST_PRIMAL_FEASIBLE``); on a feasible problem that is the problem itself,
+# so the status counts as a success when the solution passes the primal-residual check.
+# Measured on the 132 paper_circle QPs ProxQP called PRIMAL_INFEASIBLE (clarabel and piqp
+# solve them; their tip-over rows have coefficients ~3e-3): sampled ones then solve to
+# 1e-11 residual, x within 4e-9 of clarabel's.
 QPSOLVERS = BackendSpec(
     name="proxqp", interface="qpsolvers", matrix_format="either", warm_start=True,
     read_status=status_from_info,
+    verified_statuses=frozenset({"PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE"}),
     single_iteration_options={"max_iter": 1},
     accuracy=Accuracy(tight_options=dict(_TIGHT), x_tol=1e-10),
 )
