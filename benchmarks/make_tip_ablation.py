@@ -2,8 +2,8 @@
 null-space gain varied, and the paper's unscaled step for comparison.
 
 A bench file lists formulation files and cannot vary a value inside one, so the ablation
-(``benchmarks/bench_tip.toml``, ``benchmarks/bench_tip_circle.toml``) runs one generated file
-per variant: ``benchmarks/ablation/<base>-kto<K>-kns<G>.toml`` is
+(``benchmarks/bench_tip.toml``, ``bench_tip_circle.toml``, ``bench_tip_seeds.toml``) runs one
+generated file per variant: ``benchmarks/ablation/<base>-kto<K>-kns<G>.toml`` is
 ``formulations/<base>.toml`` (``pinv_tipover``, ``qp_tipover_daqp``) with ``name`` and the
 ``[objective] k_to`` / ``[gains] null_space`` (and ``step``) lines replaced; nothing else
 differs. The variants: ``k_to`` in {0, 0.3, 1, 3, 10} at ``null_space = 1``, ``null_space`` in

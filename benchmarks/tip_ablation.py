@@ -1,7 +1,8 @@
 """The tip-over ablation's table and figure, from a bench of the ablation's formulations.
 
 Reads ``benchmarks/results/<bench>/runs/<scenario>-<formulation>-r1/`` (written by
-``hybrid-qp bench benchmarks/bench_<bench>.toml``; the formulations are those of
+``hybrid-qp bench benchmarks/bench_<bench>.toml``, ``<bench>`` one of ``tip``, ``tip_circle``,
+``tip_seeds``; the formulations are those of
 ``benchmarks/make_tip_ablation.py``) and writes, per formulation variant over the bench's
 scenarios: the runs' statuses, the min and mean tip-over margin (on the plant's carrying
 contacts), the time with the margin below ``lambda_min`` (0.02), tip-over events, the largest
@@ -129,7 +130,7 @@ def figure(bench: str, scen: list[str], data: dict[str, list[dict | None]], path
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bench", default="tip", help="tip or tip_circle")
+    ap.add_argument("--bench", default="tip", help="tip, tip_circle or tip_seeds")
     ap.add_argument("--results-md", default=None)
     ap.add_argument("--figure", default=None,
                     help="default benchmarks/figures/<bench>_ablation.png")

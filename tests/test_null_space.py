@@ -164,6 +164,6 @@ def test_ablation_formulations_are_the_base_files_with_k_to_and_the_gain_varied(
             assert same == ref
             names.append(name)
     assert {0.0, 0.3, 1.0, 3.0, 10.0} <= {v[0] for v in mk.variants()}
-    for bench in ("bench_tip.toml", "bench_tip_circle.toml"):
+    for bench in ("bench_tip.toml", "bench_tip_circle.toml", "bench_tip_seeds.toml"):
         runs = load_bench(bench_dir / bench).runs()
         assert sorted({r.formulation for r in runs}) == sorted(names)

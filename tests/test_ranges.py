@@ -207,7 +207,8 @@ CASES: dict[str, Case] = {
     "formulation_name": Case("pinv", 'name = "paper_pinv"', 'name = "a/b"', F, "name",
                              ("invalid name 'a/b'", "path separator")),
     "formulation_partitions": Case("pinv", 'partitions = "default"', 'partitions = "mine"', F,
-                                   "partitions", ("expected 'default' or 'paper' or 'tipover' or a path",)),
+                                   "partitions",
+                                   ("expected 'default' or 'paper' or 'tipover' or a path",)),
     # ------------------------------------------------------------------ robot description
     "body_mass": Case("robot", "mass = 20.0", "mass = 1e300", D, "body.mass",
                       ("(range (0.0, 10000.0] kg)",)),
