@@ -3,12 +3,14 @@
 # with the package installed: pip install -e ".[dev,bench]").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack benchmarks/results/seeds
+rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack benchmarks/results/seeds benchmarks/results/tip benchmarks/results/tip_circle
 hybrid-qp bench benchmarks/bench_paper.toml --no-progress
 hybrid-qp bench benchmarks/bench_short.toml --no-progress
 hybrid-qp bench benchmarks/bench_faults.toml --no-progress
 hybrid-qp bench benchmarks/bench_offtrack.toml --no-progress
 hybrid-qp bench benchmarks/bench_seeds.toml --no-progress
+hybrid-qp bench benchmarks/bench_tip.toml --no-progress
+hybrid-qp bench benchmarks/bench_tip_circle.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
 python benchmarks/bad_inputs_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp analyze > benchmarks/results/analyze.txt
@@ -16,3 +18,5 @@ hybrid-qp plots benchmarks/results/paper/runs/paper_circle-paper_pinv-r1 benchma
 hybrid-qp animate benchmarks/results/short/runs/short_bump-qp_qpsolvers_daqp-r1 --out benchmarks/figures/short_bump_qp.gif --fps 8 --max-frames 48 --force
 python benchmarks/paper_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp plots benchmarks/results/offtrack/runs/paper_circle_offtrack-paper_pinv-r1 benchmarks/results/offtrack/runs/paper_circle_offtrack-qp_qpsolvers_daqp-r1 --out benchmarks/figures/offtrack --force
+python benchmarks/tip_ablation.py --bench tip --results-md benchmarks/RESULTS.md --force
+python benchmarks/tip_ablation.py --bench tip_circle --results-md benchmarks/RESULTS.md --force
