@@ -11,29 +11,45 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["write_text_atomic", "write_json_atomic", "jsonable"]
+__all__ = ["write_atomic", "write_text_atomic", "write_json_atomic", "jsonable"]
+
+
+def write_atomic(path: str | Path, write: Callable[[Path], None], *,
+                 suffix: str = ".tmp") -> Path:
+    """Call ``write(tmp)`` on a temporary file beside ``path`` (named ``.<name>.*<suffix>``:
+    give the target's suffix to a writer that infers the format from it), fsync it, then
+    rename it onto ``path``; on any error the temporary file is removed. Returns the path."""
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8, newlines untranslated) to ``path`` atomically; returns the path."""
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+
+    def put(tmp: Path) -> None:
+        with tmp.open("w", encoding="utf-8", newline="") as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
+
+    return write_atomic(path, put)
 
 
 def jsonable(obj: Any) -> Any:

@@ -439,8 +439,8 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
     m["t_min_margin_s"] = (float(run.t[np.flatnonzero(fin)[np.argmin(run.margin[fin])]])
                            if fin.any() else None)
     m["mean_margin"] = float(np.mean(run.margin[fin])) if fin.any() else None
-    m["time_below_margin_s"] = float(run.dt * np.sum(fin & (np.where(fin, run.margin, 1.0)
-                                                            < MARGIN_REPORT)))
+    m["time_below_margin_s"] = float(run.dt * np.sum(np.where(fin, run.margin, np.inf)
+                                                      < MARGIN_REPORT))
     ns = _column(run, "null_space_norm")
     m["null_space_norm_max"] = _max(ns) if ns is not None else None
     ns_f = _finite(ns) if ns is not None else np.zeros(0)

@@ -67,6 +67,12 @@ class NullSpaceStep:
         """``|N X0|`` (2-norm)."""
         return float(np.linalg.norm(self.N_X0))
 
+    def extras(self) -> dict[str, float]:
+        """What a formulation reports of the step (``StepResult.extras``; the runner logs the
+        two norms)."""
+        return {"null_space_norm": self.norm, "null_space_tip_norm": self.tip_norm,
+                "tip_rate": self.tip_rate}
+
 
 def project_null_space(A: np.ndarray, A_pinv: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``(I - A# A) v``."""
@@ -93,8 +99,7 @@ def null_space_step(obj: ObjectiveValue, A: np.ndarray, A_pinv: np.ndarray, n_a:
         return NullSpaceStep(X0, project_null_space(A, A_pinv, X0))
     if kind != "margin_rate":
         raise ValueError(f"unknown null-space step {kind!r}; one of {NULL_SPACE_STEPS}")
-    posture = obj.grad_posture if obj.grad_posture is not None else obj.grad_act
-    X0[:n_a] = -gain * posture
+    X0[:n_a] = -gain * obj.grad_posture
     rate, tip_norm = 0.0, 0.0
     deficit = margin_target - obj.margin if obj.lambdas.size >= 3 else 0.0
     if deficit > 0.0 and k_to > 0.0 and gain > 0.0:

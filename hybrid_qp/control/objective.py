@@ -66,7 +66,7 @@ class ObjectiveValue:
     margin: float
     grad_act: np.ndarray
     D_z: np.ndarray
-    grad_posture: np.ndarray | None = None
+    grad_posture: np.ndarray
 
 
 def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: float,

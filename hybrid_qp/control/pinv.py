@@ -134,8 +134,7 @@ class PinvController:
         try:
             X, _, obj, cond, _, ns = self.solve(problem)
             extras = {"cond_A": cond, "objective": obj.f, "margin": obj.margin,
-                      "Lambda_to": obj.Lambda_to, "null_space_norm": ns.norm,
-                      "null_space_tip_norm": ns.tip_norm, "tip_rate": ns.tip_rate}
+                      "Lambda_to": obj.Lambda_to, **ns.extras()}
             x_unk_now = X[n_a:]
             prev = self._prev_unk.get(key) if self._last_key == key else None
             if self.cfg.unknown_estimate == "previous" and prev is not None \

@@ -218,7 +218,7 @@ class BuiltQP:
     row_names: list[str]
     bound_names: list[str]
     build_time: float
-    null_space: NullSpaceStep | None = None
+    null_space: NullSpaceStep
 
 
 def injected_solution(kind: str, n: int, solver: str) -> QPSolution:
@@ -310,7 +310,6 @@ class QPController:
         key = (part.mode, part.phase)
         built, Y_cmd, obj = self.build(problem)
         prob = built.problem
-        ns = built.null_space
         warm = self._warm.get(key)
         if warm is not None and warm.shape[0] != prob.P.shape[0]:
             warm = None
@@ -366,10 +365,7 @@ class QPController:
                           extras={"objective": obj.f, "margin": obj.margin,
                                   "Lambda_to": obj.Lambda_to, "iterations": sol.iterations,
                                   "solver_status": sol.status, "slack_max": slack_max,
-                                  "null_space_norm": ns.norm if ns is not None else np.nan,
-                                  "null_space_tip_norm": (ns.tip_norm if ns is not None
-                                                          else np.nan),
-                                  "tip_rate": ns.tip_rate if ns is not None else np.nan})
+                                  **built.null_space.extras()})
 
 
 register_formulation("qp", QPController)

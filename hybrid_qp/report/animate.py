@@ -29,9 +29,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from hybrid_qp.atomic import write_atomic
 from hybrid_qp.exceptions import ConfigError, TerrainError
 from hybrid_qp.metrics import leg_circle_radius
-from hybrid_qp.report.files import HTML_MARK, MARK, check_output_file, write_atomically
+from hybrid_qp.report.files import HTML_MARK, MARK, check_output_file
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RUN_JSON, RunData, load_run
@@ -180,7 +181,7 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 1
             with tmp.open("a", encoding="utf-8") as fh:
                 fh.write("\n" + HTML_MARK + "\n")
 
-    return write_atomically(out_path, write)
+    return write_atomic(out_path, write, suffix=out_path.suffix)
 
 
 def _draw_frames(writer: AbstractMovieWriter, ax: Any, frames: np.ndarray, run: RunData,

@@ -3,23 +3,20 @@
 A figure or animation written by hybrid_qp carries a mark that says so, and only a file
 with that mark is ever replaced (and only with ``--force``,
 :func:`hybrid_qp.output.check_new_file`): a PNG its ``Software`` text chunk, a GIF its
-comment, an HTML animation a comment as its last line. Files are written to a temporary name in the
-target's directory and renamed onto it, so an interrupted write leaves the old file (or
-none), never half of one.
+comment, an HTML animation a comment as its last line. Files are written through
+:func:`hybrid_qp.atomic.write_atomic` (a temporary name in the target's directory, renamed
+onto it), so an interrupted write leaves the old file (or none), never half of one.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 from PIL import Image
 
 from hybrid_qp.output import check_new_file
 
-__all__ = ["MARK", "HTML_MARK", "is_own_output", "check_output_file", "write_atomically"]
+__all__ = ["MARK", "HTML_MARK", "is_own_output", "check_output_file"]
 
 MARK = "hybrid_qp"
 HTML_MARK = "<!-- written by hybrid_qp -->"
@@ -44,16 +41,3 @@ def is_own_output(path: Path) -> bool:
 def check_output_file(path: str | Path, action: str, force: bool) -> Path:
     """``path`` checked as a figure/animation target (:func:`check_new_file` with the mark)."""
     return check_new_file(path, action, force=force, ours=is_own_output)
-
-
-def write_atomically(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path

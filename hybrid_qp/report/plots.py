@@ -40,9 +40,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PIL import Image, PngImagePlugin
 
+from hybrid_qp.atomic import write_atomic
 from hybrid_qp.exceptions import ConfigError, HybridQPError
 from hybrid_qp.metrics import Cycle, leg_circle_radius, walking_cycles, walking_periods
-from hybrid_qp.report.files import MARK, check_output_file, write_atomically
+from hybrid_qp.report.files import MARK, check_output_file
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunData, load_run
@@ -122,8 +123,8 @@ def save_png(fig: Figure, path: str | Path) -> Path:
     info = PngImagePlugin.PngInfo()
     info.add_text("Software", f"{MARK} (hybrid-qp plots)")  # the mark: report/files.py
     pal = img.quantize(256, method=Image.Quantize.FASTOCTREE)
-    return write_atomically(Path(path), lambda tmp: pal.save(tmp, "PNG", optimize=True,
-                                                             pnginfo=info))
+    return write_atomic(path, lambda tmp: pal.save(tmp, "PNG", optimize=True, pnginfo=info),
+                        suffix=Path(path).suffix)
 
 
 def _shade_walking(ax: Axes, run: RunData, color: str = "0.5", alpha: float = 0.15,
