@@ -13,11 +13,9 @@ LIMIT_TOL = 1e-9
 
 #: Plant: a commanded joint rate within this RELATIVE margin of its velocity limit
 #: (``|q_dot| <= v (1 + RATE_TOL)``) is a solver's round-off: the QP's velocity rows hold to
-#: the solver's accepted primal residual, up to ``primal_tol = 1e-5`` [rad/s] in the shipped
-#: formulations (CasADi's daqp; 6e-6 relative to the 90 deg/s limits; on paper_circle it
-#: left 8 steps at 1.000002-1.000003 x the limit); it is executed as commanded and not
-#: counted as a violation.
-RATE_TOL = 1e-5
+#: the solver tolerance (``eps = 1e-8`` in the shipped OSQP settings, round-off for the
+#: active-set solvers); it is executed as commanded and not counted as a violation.
+RATE_TOL = 1e-6
 
 #: Metrics recomputed from a run's log: joint positions are logged with 6 decimals
 #: (:data:`hybrid_qp.rundir.COLUMNS`) and integrators land on a limit with round-off (about
