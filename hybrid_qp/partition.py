@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -221,7 +222,11 @@ class PartitionedSystem:
         M: (6l, n_z) coefficient matrix of ``M z = 0``.
         A1, A2, B1, B2: The blocks of (10).
         T_b: (6, 6) body rate transform at this attitude.
-        comp: The composite equation (6) it came from.
+        joints: (n_q,) indices into the model's joint vector of the chain-joint columns of
+            ``M`` (``Composite.joints``).
+        legs: The leg names, in block order.
+        comp: The composite equation (6) it came from, when the engine made one (the
+            Pinocchio engine does; the generated one returns ``M`` only).
     """
 
     part: PhasePartition
@@ -231,39 +236,50 @@ class PartitionedSystem:
     B1: np.ndarray
     B2: np.ndarray
     T_b: np.ndarray
-    comp: Composite
+    joints: np.ndarray
+    legs: tuple[str, ...]
+    comp: Composite | None = None
 
-    @property
+    @cached_property
     def A(self) -> np.ndarray:
+        """``(A1 A2)`` (n_eq, n_X)."""
         return np.hstack([self.A1, self.A2])
 
-    @property
+    @cached_property
     def z_slices(self) -> ZSlices:
         """The layout of ``z`` for this system."""
-        return ZSlices(len(self.comp.legs), len(self.comp.joints))
+        return ZSlices(len(self.legs), len(self.joints))
 
     def joints_of(self, z_idx: np.ndarray) -> np.ndarray:
         """Model joint indices of the joint quantities ``z_idx`` (indices into ``z``)."""
-        return self.comp.joints[np.asarray(z_idx) - self.z_slices.joints.start]
+        return self.joints[np.asarray(z_idx) - self.z_slices.joints.start]
 
     def is_joint(self, zi: int) -> bool:
         """Whether ``z[zi]`` is a chain joint rate."""
         sl = self.z_slices.joints
         return sl.start <= zi < sl.stop
 
-    @property
+    @cached_property
     def B(self) -> np.ndarray:
+        """``(B1 B2)`` (n_eq, n_d + n_k)."""
         return np.hstack([self.B1, self.B2])
+
+    @classmethod
+    def from_matrix(cls, part: PhasePartition, M: np.ndarray, T_b: np.ndarray,
+                    joints: np.ndarray, legs: tuple[str, ...],
+                    comp: Composite | None = None) -> PartitionedSystem:
+        """Partition ``M`` (6l, n_z) by ``part`` (``A_k = M[:, set_k]``, ``B_k = -M[:, set_k]``)."""
+        return cls(part=part, M=M, A1=M[:, part.act], A2=M[:, part.unk], B1=-M[:, part.des],
+                   B2=-M[:, part.kno], T_b=T_b, joints=joints, legs=legs, comp=comp)
 
     @classmethod
     def build(cls, model: KinematicsModel, part: PhasePartition, qj: np.ndarray,
               R_world_B: np.ndarray) -> PartitionedSystem:
-        """Assemble (10) at joint vector ``qj`` and body attitude ``R_world_B``."""
+        """Assemble (10) at joint vector ``qj`` and body attitude ``R_world_B`` (Pinocchio)."""
         comp = composite(model, qj)
         T_b = body_rate_transform(R_world_B)
         M = np.hstack([comp.I @ T_b, -comp.F, -comp.G])
-        return cls(part=part, M=M, A1=M[:, part.act], A2=M[:, part.unk],
-                   B1=-M[:, part.des], B2=-M[:, part.kno], T_b=T_b, comp=comp)
+        return cls.from_matrix(part, M, T_b, comp.joints, comp.legs, comp)
 
     def residual(self, X: np.ndarray, Y: np.ndarray) -> float:
         """``max |A X - B Y|`` (the equality residual of eq. 11)."""

@@ -70,6 +70,7 @@ __all__ = [
     "tip_over_gradients",
     "support_points",
     "stability_rates",
+    "check_contact_legs",
     "force_angle",
 ]
 
@@ -348,7 +349,8 @@ def tip_over_gradients(contacts_B: ArrayLike, com_B: ArrayLike,
 
 
 # ---------------------------------------------------------------------------- model chain rule
-def _legs(model: KinematicsModel, contact_legs: Sequence[int]) -> list[int]:
+def check_contact_legs(model: KinematicsModel, contact_legs: Sequence[int]) -> list[int]:
+    """``contact_legs`` as a list after checking: >= 3 distinct indices into ``model.legs``."""
     legs = [int(k) for k in contact_legs]
     n = len(model.legs)
     if len(legs) < 3:
@@ -373,7 +375,7 @@ def support_points(model: KinematicsModel, qj: ArrayLike,
     Returns:
         ``(contacts_B (m, 3), com_B (3,))`` [m].
     """
-    legs = _legs(model, contact_legs)
+    legs = check_contact_legs(model, contact_legs)
     q = _vector(qj, "qj", model.n_joints)
     P = np.array([model.frame_pose(model.legs[k].end_frame, q).translation for k in legs])
     return P, model.com(q)
@@ -432,7 +434,7 @@ def stability_rates(model: KinematicsModel, qj: ArrayLike, R_world_B: ArrayLike 
     Returns:
         A :class:`StabilityRates`.
     """
-    legs = _legs(model, contact_legs)
+    legs = check_contact_legs(model, contact_legs)
     q = _vector(qj, "qj", model.n_joints)
     up = up_in_body(R_world_B)
     n = model.n_joints

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Callable
 
 import numpy as np
@@ -10,6 +12,12 @@ import pytest
 from hybrid_qp.robot import KinematicsModel, load_description
 
 RandomQ = Callable[..., np.ndarray]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Generated-engine libraries go to a scratch cache, never the user's ~/.cache."""
+    if "HYBRID_QP_CACHE" not in os.environ:
+        os.environ["HYBRID_QP_CACHE"] = tempfile.mkdtemp(prefix="hybrid_qp_test_cache_")
 
 
 def _random_configuration(model: KinematicsModel, rng: np.random.Generator,

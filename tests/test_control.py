@@ -251,7 +251,7 @@ def test_qp_tip_over_rows_hold_lambda_min_where_pinv_does_not(silo4_model, parts
 
 def _joint_rates(m, pb, z):
     qd = np.zeros(m.n_joints)
-    qd[pb.system.comp.joints] = z[pb.system.z_slices.joints]
+    qd[pb.system.joints] = z[pb.system.z_slices.joints]
     return qd
 
 

@@ -10,6 +10,9 @@ the file, the field, the value and the range)::
     partitions = "default"           # "default", "paper", "tipover" (<robot>.<name>.
                                      # partitions.toml), or a path to a partitions TOML
                                      # (relative: to this file's directory)
+    engine = "pinocchio"             # who evaluates (10) and the tip-over rates
+                                     # (hybrid_qp.engine): "pinocchio" (the reference) or
+                                     # "generated" (the symbolic twin compiled to C)
     [gains]
     kappa = 8.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
     null_space = 1.0                 # k in the null-space step -k (I - A#A) Gamma, eq. (12);
@@ -95,6 +98,7 @@ from hybrid_qp.control.rows import (
     TipOverRow,
     row_from_table,
 )
+from hybrid_qp.engine import ENGINES
 from hybrid_qp.exceptions import FormulationError
 from hybrid_qp.shipped import FORMULATIONS_DIR
 
@@ -188,6 +192,7 @@ class FormulationConfig:
     name: str
     kind: str
     partitions: str = "default"
+    engine: str = "pinocchio"
     kappa: float = 8.0
     null_space_gain: float = 1.0
     k_to: float = 1.0
@@ -245,6 +250,7 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     kind = f.str("formulation", choices=formulation_names())
     partitions = _partitions_spec(f, Path(str(source)).parent if str(source) != "<dict>"
                                   else None)
+    engine = f.str("engine", "pinocchio", choices=ENGINES)
     g = f.table("gains", {})
     kappa = g.float("kappa", 8.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
     k_ns = g.float("null_space", 1.0, min=0.0, max=MAX_RATE_GAIN, unit="1/s")
@@ -310,9 +316,10 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
         if solver not in avail:
             raise s.fail("name", f"unknown or uninstalled solver {solver!r}; available: "
                          + ", ".join(avail), solver)
-    f.check_unknown(["name", "formulation", "partitions", "gains", "objective", "pinv", "qp",
-                     "solver", "description"])
-    return FormulationConfig(name=name, kind=kind, partitions=partitions, kappa=kappa,
+    f.check_unknown(["name", "formulation", "partitions", "engine", "gains", "objective", "pinv",
+                     "qp", "solver", "description"])
+    return FormulationConfig(name=name, kind=kind, partitions=partitions, engine=engine,
+                             kappa=kappa,
                              null_space_gain=k_ns, k_to=k_to, K_act=K_act,
                              null_space_step=ns_step, margin_target=margin_target,
                              null_space_max_rate=max_rate, damping=damping,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_qp.control.base import ControlProblem
+from hybrid_qp.engine import KinematicsEngine
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.stability import stability_rates
 
@@ -42,7 +43,7 @@ def z_to_velocity(problem: ControlProblem, n_joints: int) -> np.ndarray:
     n_z = sys.M.shape[1]
     V = np.zeros((6 + n_joints, n_z))
     V[:6, zs.body] = sys.T_b
-    V[6 + sys.comp.joints, np.arange(n_z)[zs.joints]] = 1.0  # one entry per joint column
+    V[6 + sys.joints, np.arange(n_z)[zs.joints]] = 1.0  # one entry per joint column
     return V
 
 
@@ -70,8 +71,10 @@ class ObjectiveValue:
 
 
 def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: float,
-                       K_act: np.ndarray) -> ObjectiveValue:
-    """Evaluate (17), its gradient w.r.t. X_act and the tip-over rate rows."""
+                       K_act: np.ndarray, engine: KinematicsEngine | None = None
+                       ) -> ObjectiveValue:
+    """Evaluate (17), its gradient w.r.t. X_act and the tip-over rate rows (the tip-over
+    rates from ``engine``, :mod:`hybrid_qp.engine`; Pinocchio when None)."""
     act_j = actuated_joint_indices(problem)
     q_act = problem.qj[act_j]
     dq = q_act - model.mid[act_j]
@@ -82,7 +85,9 @@ def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: fl
         return ObjectiveValue(f=f, Lambda_to=float("nan"), lambdas=np.zeros(0),
                               margin=float("nan"), grad_act=grad, D_z=np.zeros((0, n_z)),
                               grad_posture=grad)
-    rates = stability_rates(model, problem.qj, problem.R_world_B, problem.contact_legs)
+    rates = (engine.stability_rates(problem.qj, problem.R_world_B, problem.contact_legs)
+             if engine is not None else
+             stability_rates(model, problem.qj, problem.R_world_B, problem.contact_legs))
     V = z_to_velocity(problem, model.n_joints)
     D_z = rates.D @ V
     dLam = np.asarray(rates.dLambda)

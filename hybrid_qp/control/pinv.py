@@ -33,6 +33,7 @@ from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.null_space import NullSpaceStep, null_space_step
 from hybrid_qp.control.objective import ObjectiveValue, evaluate_objective
+from hybrid_qp.engine import make_engine
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = ["PinvController", "pinv", "free_vector", "ILL_CONDITIONED"]
@@ -77,6 +78,7 @@ class PinvController:
     def __init__(self, model: KinematicsModel, cfg: FormulationConfig) -> None:
         self.model = model
         self.cfg = cfg
+        self.engine = make_engine(model, cfg.engine)
         self.fault: SolverFaultHook | None = None
         self._K: dict[int, np.ndarray] = {}
         self._prev_unk: dict[tuple[str, str], np.ndarray] = {}
@@ -109,7 +111,8 @@ class PinvController:
             raise np.linalg.LinAlgError(f"injected:{fault}")
         sys = problem.system
         part = sys.part
-        obj = evaluate_objective(self.model, problem, self.cfg.k_to, self.K(part.n_a))
+        obj = evaluate_objective(self.model, problem, self.cfg.k_to, self.K(part.n_a),
+                                 self.engine)
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         A, b = sys.A, sys.B @ Y_cmd
         A_pinv, cond = pinv(A, self.cfg.damping)

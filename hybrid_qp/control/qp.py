@@ -272,7 +272,8 @@ class QPController:
         model = self.model
         sys = problem.system
         part = sys.part
-        obj = evaluate_objective(model, problem, cfg.k_to, self._pinv.K(part.n_a))
+        obj = evaluate_objective(model, problem, cfg.k_to, self._pinv.K(part.n_a),
+                                 self._pinv.engine)
         Y_cmd = problem.Y_rate + cfg.kappa * problem.E
         ns = free_vector(cfg, problem, obj, pinv(sys.A)[0])
         X0 = ns.X0

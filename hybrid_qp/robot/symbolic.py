@@ -53,6 +53,7 @@ __all__ = [
     "SymbolicLimb",
     "symbolic_limb",
     "symbolic_model",
+    "symbolic_com",
     "equations_text",
     "codegen",
     "select_limb",
@@ -245,6 +246,34 @@ def symbolic_limb(limb: Limb) -> SymbolicLimb:
 def symbolic_model(description: RobotDescription) -> list[SymbolicLimb]:
     """Symbolic kinematics of every limb of a robot, in file order (legs and arms)."""
     return [symbolic_limb(lb) for lb in description.limbs]
+
+
+def symbolic_com(description: RobotDescription) -> tuple[ca.SX, ca.SX, float]:
+    """The whole-robot centre of mass in B as an SX expression of the joint vector.
+
+    Same masses and placements as :class:`hybrid_qp.robot.model.KinematicsModel`: the body's
+    mass at ``body.com``; each joint's mass at ``com`` of its D-H distal frame, carried by the
+    joint's motion (the wheel spin included, so an off-axis wheel CoM moves with it).
+
+    Returns:
+        ``(qj (n_joints, 1) SX symbol in model order, com_B (3, 1) [m], total mass [kg])``.
+    """
+    joints = [j for lb in description.limbs for j in lb.joints]
+    qj = ca.SX.sym("qj", len(joints))
+    b = description.body
+    total = float(b.mass) + sum(float(j.mass) for j in joints)
+    moment = float(b.mass) * _const(np.asarray(b.com, dtype=float).reshape(3, 1))
+    k = 0
+    for lb in description.limbs:
+        T = _const(rpy_se3(lb.mount_xyz, lb.mount_rpy).homogeneous)
+        for j in lb.joints:
+            C = _const(dh_transform(j.dh.theta, j.dh.d, j.dh.a, j.dh.alpha))
+            T = ca.mtimes([T, _joint_motion(j, qj[k]), C])  # the joint's distal frame in B
+            c_j = ca.mtimes(T, ca.vertcat(_const(np.asarray(j.com, dtype=float).reshape(3, 1)),
+                                          ca.SX(1.0)))[:3]
+            moment = moment + float(j.mass) * c_j
+            k += 1
+    return qj, moment / total, total
 
 
 # --------------------------------------------------------------------------- printing

@@ -43,8 +43,9 @@ import pinocchio as pin
 from hybrid_qp.control import make_controller
 from hybrid_qp.control.base import Controller, ControlProblem, StepResult
 from hybrid_qp.control.formulation import PARTITION_NAMES, FormulationConfig, load_formulation
+from hybrid_qp.engine import make_engine
 from hybrid_qp.exceptions import ScenarioError
-from hybrid_qp.partition import PartitionedSystem, Partitions, load_partitions, partitions_path
+from hybrid_qp.partition import Partitions, load_partitions, partitions_path
 from hybrid_qp.progress import ProgressBar
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
@@ -133,6 +134,8 @@ class Simulation:
         if "walking" in modes:
             reach += [("walking", lg) for lg in scenario.gait.order] + [("walking", "none")]
         self.partitions.require(reach, f"the gait of scenario {scenario.source}")
+        # (10) is built with the engine the controller evaluates the objective with
+        self.engine = make_engine(self.model, formulation.engine)
         self.controller: Controller = make_controller(self.model, formulation)
         self.fault_rng = np.random.default_rng(scenario.faults.seed + 7)
         self.controller = inject_solver_faults(self.controller, scenario.faults, self.fault_rng)
@@ -193,7 +196,7 @@ class Simulation:
         R = meas.T_world_B.rotation
         phase = "rolling" if mode == "rolling" else (gphase.phase if gphase else "none")
         part = self.partitions.get(mode, phase)
-        system = PartitionedSystem.build(m, part, meas.qj, R)
+        system = self.engine.system(part, meas.qj, R)
         rpy = np.array([meas.roll, meas.pitch, meas.yaw])
         Y_rate, E, des = build_reference(m, system, self.ctx, t, meas.T_world_B, rpy, meas.qj,
                                          mode, gphase)
