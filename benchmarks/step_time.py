@@ -8,11 +8,16 @@ them through each formulation, timing separately
   bounds and rows), zero for the pinv law,
 * ``solve``: the backend call (the pinv law's pseudo-inverse and projection for ``pinv``),
 
-and the fraction of steps with an active inequality. As a baseline of what users pick today,
-the walking-phase steps are also posed to pink (``pin-pink``) on the same Pinocchio model:
-stance feet as hard equality constraints, the swing foot as a task with the same target
-velocity, a posture task, configuration and velocity limits; its stance-foot velocity
-residual is reported beside ours.
+and ``other``, the rest of the controller's step (the command's assembly, the active-row
+bookkeeping, the result), as well as the solve's share of the step and the fraction of steps
+with an active inequality. ``kin`` uses the formulation's ``engine`` (``pinocchio`` or
+``generated``, :mod:`hybrid_qp.engine`). Besides the medians over every step, each entry has
+its median over the walking steps with a swing leg, the steps pink is timed on, and the
+comparison with pink uses those: the same steps on both sides. As a baseline of what users
+pick today, the walking-phase steps are also posed to pink (``pin-pink``) on the same
+Pinocchio model: stance feet as hard equality constraints, the swing foot as a task with the
+same target velocity, a posture task, configuration and velocity limits; its stance-foot
+velocity residual is reported beside ours.
 
 Usage::
 
@@ -39,12 +44,13 @@ from hybrid_qp.atomic import write_json_atomic, write_text_atomic
 from hybrid_qp.control import load_formulation, make_controller
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.qp import QPController
-from hybrid_qp.partition import PartitionedSystem
+from hybrid_qp.engine import make_engine
 from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import load_scenario
 
 DEFAULT_FORMULATIONS = [
-    "paper_pinv", "qp_equality_only", "qp_qpsolvers_daqp", "qp_qpsolvers_proxqp",
+    "paper_pinv", "paper_pinv_generated", "qp_equality_only", "qp_qpsolvers_daqp",
+    "qp_qpsolvers_daqp_generated", "qp_direct_daqp_generated", "qp_qpsolvers_proxqp",
     "qp_qpsolvers_quadprog", "qp_qpsolvers_osqp", "qp_qpsolvers_clarabel",
     "qp_qpsolvers_piqp", "qp_qpsolvers_highs", "qp_casadi_daqp", "qp_casadi_qpoases",
     "qp_casadi_osqp", "qp_casadi_proxqp", "qp_casadi_highs", "qp_casadi_qrqp",
@@ -80,13 +86,14 @@ def time_formulation(sim: Simulation, rec: list[dict[str, Any]], name: str,
                      repeats: int = 1) -> dict[str, Any]:
     cfg = load_formulation(name)
     ctrl = make_controller(sim.model, cfg)
-    kin, build, solve, total = [], [], [], []
+    engine = make_engine(sim.model, cfg.engine)
+    kin, build, solve, total, walking = [], [], [], [], []
     active = failed = 0
     for _ in range(repeats):
         ctrl.reset()
         for r in rec:
             t0 = time.perf_counter()
-            system = PartitionedSystem.build(sim.model, r["part"], r["qj"], r["R"])
+            system = engine.system(r["part"], r["qj"], r["R"])
             t1 = time.perf_counter()
             pb = ControlProblem(system, r["Y"], r["E"], r["qj"], r["R"], r["contact"], r["dt"],
                                 r["t"])
@@ -104,9 +111,15 @@ def time_formulation(sim: Simulation, rec: list[dict[str, Any]], name: str,
             failed += not res.ok
             kin.append(t1 - t0)
             total.append(t2 - t0)
+            if r["part"].mode == "walking" and r["part"].swing is not None:
+                walking.append(t2 - t0)
     n = len(total)
-    return dict(formulation=name, solver=cfg.solver_label, steps=n,
-                kin=_stats(kin), build=_stats(build), solve=_stats(solve), total=_stats(total),
+    other = np.asarray(total) - np.asarray(kin) - np.asarray(build) - np.asarray(solve)
+    return dict(formulation=name, solver=cfg.solver_label, engine=cfg.engine, steps=n,
+                kin=_stats(kin), build=_stats(build), solve=_stats(solve),
+                other=_stats(list(other)), total=_stats(total),
+                walking=_stats(walking) if walking else None,
+                solve_share=float(np.median(np.asarray(solve) / np.asarray(total))),
                 active_fraction=active / n, failures=failed)
 
 
@@ -191,14 +204,19 @@ def to_markdown(result: dict[str, Any], command: str) -> str:
              f"Replayed {result['steps']} recorded control steps of `{result['scenario']}` "
              f"({result['walking_steps']} in walking with a swing leg); times are medians / p99 "
              "in microseconds, measured in one run.", "",
-             "| formulation | solver | kinematics | build | solve | step total (median) | "
-             "step total (p99) | active ineq. | failures |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| formulation | solver | engine | kinematics | build | solve | other "
+             "| step total (median) | step total (p99) | walking steps (median) | solve share "
+             "| active ineq. | failures |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in result["formulations"]:
-        lines.append(f"| {r['formulation']} | {r['solver']} | {r['kin']['median_us']:.0f} | "
-                     f"{r['build']['median_us']:.0f} | {r['solve']['median_us']:.0f} | "
-                     f"{r['total']['median_us']:.0f} | {r['total']['p99_us']:.0f} | "
-                     f"{100 * r['active_fraction']:.1f} % | {r['failures']} |")
+        w = r.get("walking")
+        walk = f"{w['median_us']:.0f}" if w else "n/a"
+        lines.append(f"| {r['formulation']} | {r['solver']} | {r.get('engine', 'pinocchio')} "
+                     f"| {r['kin']['median_us']:.0f} | {r['build']['median_us']:.0f} "
+                     f"| {r['solve']['median_us']:.0f} | {r['other']['median_us']:.0f} "
+                     f"| {r['total']['median_us']:.0f} | {r['total']['p99_us']:.0f} | {walk} "
+                     f"| {100 * r['solve_share']:.0f} % | {100 * r['active_fraction']:.1f} % "
+                     f"| {r['failures']} |")
     p = result.get("pink")
     if p:
         lines += ["", f"pink baseline on the {p['steps']} walking steps (same model, stance feet "
@@ -208,11 +226,17 @@ def to_markdown(result: dict[str, Any], command: str) -> str:
                   f"stance-foot velocity residual max {p['stance_velocity_residual_max']:.2e} "
                   f"(median {p['stance_velocity_residual_median']:.2e}) m/s or rad/s; "
                   f"steps ending beyond a joint limit: {p['limit_violation_steps']}."]
-        best = min((r for r in result["formulations"] if r["solver"] != "pinv"),
-                   key=lambda r: r["total"]["median_us"])
-        lines.append(f"Fastest QP step ({best['formulation']}): "
-                     f"{best['total']['median_us']:.0f} us = "
-                     f"{best['total']['median_us'] / p['total']['median_us']:.2f} x pink's.")
+        for label, pool in (("QP", [r for r in result["formulations"]
+                                    if r["solver"] != "pinv" and r.get("walking")]),
+                            ("pinv", [r for r in result["formulations"]
+                                      if r["solver"] == "pinv" and r.get("walking")])):
+            if not pool:
+                continue
+            best = min(pool, key=lambda r: r["walking"]["median_us"])
+            lines.append(f"Fastest {label} step on the same walking steps "
+                         f"({best['formulation']}): {best['walking']['median_us']:.0f} us = "
+                         f"{best['walking']['median_us'] / p['total']['median_us']:.2f} x "
+                         "pink's.")
     return "\n".join(lines)
 
 

@@ -197,7 +197,7 @@ def support_order(contacts_B: ArrayLike, up_B: ArrayLike) -> np.ndarray:
     angle = np.arctan2(d @ e2, d @ e1)
     order = np.lexsort((np.arange(len(P)), angle))
     start = int(np.argmin(order))
-    return np.roll(order, -start).astype(int)
+    return np.concatenate((order[start:], order[:start])).astype(int)  # np.roll, faster
 
 
 # ---------------------------------------------------------------------------- eqs. (14), (16)

@@ -642,3 +642,39 @@ def test_no_backend_prints_to_stdout() -> None:
     assert run.returncode == 0, run.stderr
     assert f"SOLVES {8 * len(SOLVERS)}" in run.stderr
     assert run.stdout == ""
+
+
+# ---------------------------------------------------------------------------- direct daqp
+def test_direct_daqp_equals_qpsolvers_daqp_on_controller_qps(silo4_model):
+    """The thin path hands DAQP the same numbers as qpsolvers: the same solutions."""
+    from control_problems import PHASES, random_problem, silo4_partitions
+
+    from hybrid_qp.control import load_formulation, make_controller
+
+    ctrl = make_controller(silo4_model, load_formulation("qp_qpsolvers_daqp"))
+    parts = silo4_partitions(silo4_model)
+    rng = np.random.default_rng(4)
+    via, direct = make_solver("qpsolvers:daqp"), make_solver("direct:daqp")
+    for mode, phase in PHASES:
+        for _ in range(4):
+            built, _, _ = ctrl.build(random_problem(silo4_model, parts, rng, mode, phase))
+            a, b = via.solve(built.problem), direct.solve(built.problem)
+            assert a.found and b.found, (a.status, b.status)
+            np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
+            assert b.status == "EXIT_OPTIMAL" and b.iterations is not None
+    assert b.duals is not None and b.duals.y is not None
+
+
+def test_direct_daqp_rejects_unknown_and_reserved_options():
+    with pytest.raises(SolverError, match="unknown option"):
+        make_solver("direct:daqp", {"max_iter": 3})
+    with pytest.raises(SolverError, match="set by hybrid_qp"):
+        make_solver("direct:daqp", {"primal_start": [0.0]})
+    assert make_solver("direct:daqp", {"iter_limit": 50}).options == {"iter_limit": 50}
+
+
+def test_direct_daqp_reports_infeasible():
+    prob = QPProblem(P=np.eye(1), q=np.zeros(1), G=np.array([[1.0], [-1.0]]),
+                     h=np.array([-1.0, -1.0]))
+    sol = make_solver("direct:daqp").solve(prob)
+    assert not sol.found and sol.status == "EXIT_INFEASIBLE"

@@ -293,8 +293,10 @@ class QPController:
             else:
                 row_names += s.names
         ineq = st.n_ineq > 0
-        prob = QPProblem(P=H, q=c, A=C[:n_eq], b=sys.B @ Y_cmd, G=C[n_eq:] if ineq else None,
-                         h=h if ineq else None, lb=lb, ub=ub)
+        # the data function's outputs have the built shapes and lb <= ub (clipped there)
+        prob = QPProblem.trusted(P=H, q=c, A=C[:n_eq], b=sys.B @ Y_cmd,
+                                 G=C[n_eq:] if ineq else None, h=h if ineq else None,
+                                 lb=lb, ub=ub)
         return (BuiltQP(prob, n_X, st.n_s, row_names, bound_names, time.perf_counter() - t0,
                         ns), Y_cmd, obj)
 

@@ -186,7 +186,7 @@ class GeneratedEngine:
         lam = lam[:, 0].copy()
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(D))):
             return stability_rates(self.model, qj, R_world_B, contact_legs)  # raises
-        edges = np.stack([order, np.roll(order, -1)], axis=1)
+        edges = np.stack([order, np.concatenate((order[1:], order[:1]))], axis=1)
         tip = TipOver(lambdas=lam, order=order, Lambda_to=float(1.0 - np.prod(lam)),
                       margin=float(np.min(lam)), edge_legs=edges)
         leg_arr = np.array(legs, dtype=int)

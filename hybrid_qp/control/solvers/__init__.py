@@ -18,7 +18,9 @@ Layout (qpsolvers' ``solvers/<name>_.py`` is the model):
 * ``spec.py`` -- :class:`BackendSpec`, every per-backend fact, and :class:`Accuracy`, the
   tolerances the tests use;
 * ``qpsolvers_interface.py`` (``"qpsolvers:<b>"``) and ``casadi_interface.py``
-  (``"casadi:<p>"``) -- the two adapters, generic, reading the spec;
+  (``"casadi:<p>"``) -- the two generic adapters, reading the spec; ``direct_interface.py``
+  (``"direct:<b>"``) -- a backend's own API on reused arrays, the thin path of a control
+  step (daqp);
 * ``backends/<name>.py`` -- one module per backend with its spec(s); ``backends.SHIPPED``
   lists what is registered;
 * ``registry.py`` -- :func:`register_backend`, :func:`register_solver`,
@@ -33,6 +35,7 @@ on stdout by default.
 from hybrid_qp.control.solvers.backends import CASADI_PLUGINS, QPSOLVERS_BACKENDS
 from hybrid_qp.control.solvers.base import DEFAULT_PRIMAL_TOL, QPSolver
 from hybrid_qp.control.solvers.casadi_interface import CasadiConicSolver
+from hybrid_qp.control.solvers.direct_interface import DirectSolver
 from hybrid_qp.control.solvers.problem import QPProblem
 from hybrid_qp.control.solvers.qpsolvers_interface import QpsolversSolver
 from hybrid_qp.control.solvers.registry import (
@@ -57,6 +60,7 @@ __all__ = [
     "BackendResult",
     "BackendSpec",
     "CasadiConicSolver",
+    "DirectSolver",
     "QPDuals",
     "QPProblem",
     "QPProblemError",

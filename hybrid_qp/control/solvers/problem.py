@@ -6,10 +6,15 @@ an absent item (None), the same ``.npz`` layout for :meth:`QPProblem.save` /
 matrices; vectors are float64 (length,) arrays. A problem is validated once, at
 construction; malformed data raise :class:`~hybrid_qp.exceptions.QPProblemError` naming the
 matrix (the same checks apply to a warm start, see :func:`check_vector`).
+
+A controller that builds its problems from data of known shapes skips the checks with
+:meth:`QPProblem.trusted` (about 100 us of a ~1 ms step); with ``HYBRID_QP_DEBUG=1`` in the
+environment every problem is validated again.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeAlias
@@ -21,13 +26,16 @@ import scipy.sparse as spa
 from hybrid_qp.control.solvers.result import QPDuals
 from hybrid_qp.exceptions import QPProblemError
 
-__all__ = ["SYMMETRY_RTOL", "Matrix", "QPProblem", "check_vector", "dense_to_csc"]
+__all__ = ["DEBUG", "SYMMETRY_RTOL", "Matrix", "QPProblem", "check_vector", "dense_to_csc"]
 
 SYMMETRY_RTOL = 1e-8
 """``P`` is symmetric when ``|P - P'| <= SYMMETRY_RTOL * max(1, |P|)`` (round-off of J'J
 products passes)."""
 
 Matrix: TypeAlias = np.ndarray | spa.csc_matrix
+
+DEBUG = os.environ.get("HYBRID_QP_DEBUG", "") not in ("", "0")
+"""Validate even :meth:`QPProblem.trusted` problems (``HYBRID_QP_DEBUG=1``)."""
 
 
 def _fail(name: str, message: str, value: Any = None) -> QPProblemError:
@@ -182,6 +190,22 @@ class QPProblem:
             i = int(np.flatnonzero(self.lb > self.ub)[0])
             raise _fail("lb", f"lb[{i}] = {self.lb[i]} > ub[{i}] = {self.ub[i]}",
                         float(self.lb[i]))
+
+    @classmethod
+    def trusted(cls, P: np.ndarray, q: np.ndarray, G: np.ndarray | None = None,
+                h: np.ndarray | None = None, A: np.ndarray | None = None,
+                b: np.ndarray | None = None, lb: np.ndarray | None = None,
+                ub: np.ndarray | None = None) -> QPProblem:
+        """A problem from data its maker guarantees: float64 dense arrays of matching shapes,
+        ``P`` symmetric, ``lb <= ub``. Not validated (validated under :data:`DEBUG`); NaN
+        data reach the backend, whose failure the caller reports."""
+        if DEBUG:
+            return cls(P, q, G, h, A, b, lb, ub)
+        self = object.__new__(cls)
+        self.P, self.q, self.G, self.h, self.A, self.b, self.lb, self.ub = (P, q, G, h, A, b,
+                                                                            lb, ub)
+        self._cache = {}
+        return self
 
     # -- sizes and checks --------------------------------------------------------------
     @property

@@ -19,6 +19,7 @@ from typing import Any
 from hybrid_qp.control.solvers.backends import SHIPPED
 from hybrid_qp.control.solvers.base import DEFAULT_PRIMAL_TOL, QPSolver
 from hybrid_qp.control.solvers.casadi_interface import CasadiConicSolver
+from hybrid_qp.control.solvers.direct_interface import DirectSolver
 from hybrid_qp.control.solvers.qpsolvers_interface import QpsolversSolver
 from hybrid_qp.control.solvers.spec import BackendSpec, Interface
 from hybrid_qp.exceptions import SolverError, SolverNotFound
@@ -29,9 +30,11 @@ __all__ = ["ADAPTERS", "UNAVAILABLE_REASONS", "SolverFactory", "available_solver
 SolverFactory = Callable[[str, Mapping[str, Any] | None, float], QPSolver]
 """``factory(name, options, primal_tol) -> QPSolver``."""
 
-ADAPTERS: dict[Interface, type[QpsolversSolver] | type[CasadiConicSolver]] = {
+ADAPTERS: dict[Interface, type[QpsolversSolver] | type[CasadiConicSolver] | type[DirectSolver]
+               ] = {
     "qpsolvers": QpsolversSolver,
     "casadi": CasadiConicSolver,
+    "direct": DirectSolver,
 }
 """The adapter serving each interface of a :class:`BackendSpec`."""
 

@@ -29,12 +29,12 @@ from hybrid_qp.exceptions import SolverError
 __all__ = ["INTERFACES", "MATRIX_FORMATS", "Accuracy", "BackendSpec", "Interface",
            "MatrixFormat", "StatusReader"]
 
-Interface: TypeAlias = Literal["qpsolvers", "casadi"]
+Interface: TypeAlias = Literal["qpsolvers", "casadi", "direct"]
 MatrixFormat: TypeAlias = Literal["dense", "sparse", "either"]
 StatusReader: TypeAlias = Callable[[Any], tuple[str, int | None]]
 """``read(solution: qpsolvers.Solution) -> (status, iterations or None)``."""
 
-INTERFACES: tuple[Interface, ...] = ("qpsolvers", "casadi")
+INTERFACES: tuple[Interface, ...] = ("qpsolvers", "casadi", "direct")
 MATRIX_FORMATS: tuple[MatrixFormat, ...] = ("dense", "sparse", "either")
 
 # Fields that only one interface reads: setting one on a spec of the other interface would
@@ -78,7 +78,8 @@ class BackendSpec:
     Attributes:
         name: The backend's name in its interface: the qpsolvers solver name or the CasADi
             conic plugin name.
-        interface: ``"qpsolvers"`` or ``"casadi"``.
+        interface: ``"qpsolvers"``, ``"casadi"`` or ``"direct"`` (the backend's own API,
+            :mod:`hybrid_qp.control.solvers.direct_interface`).
         matrix_format: Storage the qpsolvers adapter hands over: ``"dense"``, ``"sparse"``
             (CSC, converted once per problem and cached on it), or ``"either"`` (the
             problem's own storage unless the ``backend="dense"|"sparse"`` option says

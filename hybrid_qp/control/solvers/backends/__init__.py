@@ -24,7 +24,7 @@ from hybrid_qp.control.solvers.backends import (
 )
 from hybrid_qp.control.solvers.spec import BackendSpec
 
-__all__ = ["CASADI_PLUGINS", "QPSOLVERS_BACKENDS", "SHIPPED"]
+__all__ = ["CASADI_PLUGINS", "DIRECT_BACKENDS", "QPSOLVERS_BACKENDS", "SHIPPED"]
 
 SHIPPED: tuple[BackendSpec, ...] = (
     osqp.QPSOLVERS,
@@ -41,6 +41,7 @@ SHIPPED: tuple[BackendSpec, ...] = (
     highs.CASADI,
     qrqp.CASADI,
     hpipm.CASADI,
+    daqp.DIRECT,
 )
 """Every shipped spec, registered as ``"<interface>:<name>"`` in this order."""
 
@@ -49,3 +50,6 @@ QPSOLVERS_BACKENDS = tuple(s.name for s in SHIPPED if s.interface == "qpsolvers"
 
 CASADI_PLUGINS = tuple(s.name for s in SHIPPED if s.interface == "casadi")
 """Shipped CasADi conic plugins (``"casadi:<p>"``)."""
+
+DIRECT_BACKENDS = tuple(s.name for s in SHIPPED if s.interface == "direct")
+"""Shipped backends called through their own API (``"direct:<b>"``)."""

@@ -2,7 +2,10 @@
 
 Through qpsolvers it is given dense matrices and the warm start as ``initvals``; qpsolvers
 reports no status for it (``"solved"``/``"failed"``). Through CasADi its integer exit flags
-are named (:data:`EXIT_FLAGS`) and its settings go in ``{"daqp": {...}}``. An active-set
+are named (:data:`EXIT_FLAGS`) and its settings go in ``{"daqp": {...}}``. Directly
+(``"direct:daqp"``, :mod:`hybrid_qp.control.solvers.direct_interface`) it gets the same
+stacked data without the qpsolvers layer, the exit flags named the same way, its settings as
+keywords. An active-set
 method ends on an exact KKT solve of the final active set: no tolerance to tighten.
 """
 
@@ -23,4 +26,9 @@ QPSOLVERS = BackendSpec(
 CASADI = BackendSpec(
     name="daqp", interface="casadi", warm_start=True, status_map=EXIT_FLAGS,
     single_iteration_options={"daqp": {"iter_limit": 1}},
+)
+
+DIRECT = BackendSpec(
+    name="daqp", interface="direct", matrix_format="dense", warm_start=True,
+    single_iteration_options={"iter_limit": 1},
 )
