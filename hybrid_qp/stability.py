@@ -66,6 +66,7 @@ __all__ = [
     "up_in_body",
     "paper_gravity",
     "support_order",
+    "checked_support_order",
     "tip_over",
     "tip_over_gradients",
     "support_points",
@@ -190,6 +191,12 @@ def support_order(contacts_B: ArrayLike, up_B: ArrayLike) -> np.ndarray:
     """
     P = _contacts(contacts_B)
     u, _ = _unit(up_B, "up_B")
+    return checked_support_order(P, u)
+
+
+def checked_support_order(P: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """:func:`support_order` of already-checked input: ``P`` a finite (m >= 3, 3) float array,
+    ``u`` a unit (3,) float vector (the hot path of the generated engine)."""
     e1 = cross3(u, _E_Z if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
     e1 /= np.linalg.norm(e1)
     e2 = cross3(u, e1)  # (e1, e2, u) right-handed: atan2 grows counter-clockwise about u

@@ -12,8 +12,8 @@ so that the two engines check each other:
   ``pitch = atan2(-R20, hypot(R21, R22))``).
 * ``tip_over(qj, up) -> (lambda, D, dLambda)``, one per set of carrying legs **and** their
   counter-clockwise order (the order is piecewise constant; it is computed from ``P`` and
-  ``up`` by :func:`hybrid_qp.stability.support_order`, exactly as the Pinocchio path does,
-  and picks the function): the edge measures of eqs. (14)-(16) (as
+  ``up`` with :func:`hybrid_qp.stability.support_order`'s arithmetic, exactly as the
+  Pinocchio path does, and picks the function): the edge measures of eqs. (14)-(16) (as
   ``stability._edge_terms``), ``D`` (m, 6 + n_joints) with ``d lambda / dt = D (v_B,
   qj_dot)`` and ``dLambda`` the same row of ``Lambda_to``, by symbolic differentiation
   (joint columns ``d lambda / d qj``; angular columns ``(d lambda / d up) x up``, since
@@ -39,8 +39,8 @@ from hybrid_qp.stability import (
     StabilityRates,
     TipOver,
     check_contact_legs,
+    checked_support_order,
     stability_rates,
-    support_order,
 )
 
 __all__ = ["GeneratedEngine"]
@@ -181,7 +181,11 @@ class GeneratedEngine:
         """As :func:`hybrid_qp.stability.stability_rates` (same validation and errors)."""
         legs = tuple(check_contact_legs(self.model, contact_legs))
         P, c, up = self.support_points(qj, R_world_B)
-        order = support_order(P[list(legs)], up)
+        P_c = P[list(legs)]
+        n_up = float(np.linalg.norm(up))
+        if not (np.all(np.isfinite(P_c)) and np.isfinite(n_up) and n_up > 1e-12):
+            return stability_rates(self.model, qj, R_world_B, contact_legs)  # raises
+        order = checked_support_order(P_c, up / n_up)
         lam, D, dL = self._tip_function(legs, tuple(int(i) for i in order))(qj, up)
         lam = lam[:, 0].copy()
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(D))):
