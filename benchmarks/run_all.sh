@@ -3,7 +3,7 @@
 # with the package installed: pip install -e ".[dev,bench]").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack benchmarks/results/seeds benchmarks/results/tip benchmarks/results/tip_circle
+rm -rf benchmarks/results/paper benchmarks/results/short benchmarks/results/faults benchmarks/results/offtrack benchmarks/results/seeds benchmarks/results/tip benchmarks/results/tip_circle benchmarks/results/engines
 hybrid-qp bench benchmarks/bench_paper.toml --no-progress
 hybrid-qp bench benchmarks/bench_short.toml --no-progress
 hybrid-qp bench benchmarks/bench_faults.toml --no-progress
@@ -11,7 +11,9 @@ hybrid-qp bench benchmarks/bench_offtrack.toml --no-progress
 hybrid-qp bench benchmarks/bench_seeds.toml --no-progress
 hybrid-qp bench benchmarks/bench_tip.toml --no-progress
 hybrid-qp bench benchmarks/bench_tip_circle.toml --no-progress
+hybrid-qp bench benchmarks/bench_engines.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
+python benchmarks/loop_profile.py --formulation qp_direct_daqp_generated --results-md benchmarks/RESULTS.md
 python benchmarks/bad_inputs_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp analyze > benchmarks/results/analyze.txt
 hybrid-qp plots benchmarks/results/paper/runs/paper_circle-paper_pinv-r1 benchmarks/results/paper/runs/paper_circle-qp_qpsolvers_daqp-r1 --out benchmarks/figures --force
@@ -20,3 +22,7 @@ python benchmarks/paper_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp plots benchmarks/results/offtrack/runs/paper_circle_offtrack-paper_pinv-r1 benchmarks/results/offtrack/runs/paper_circle_offtrack-qp_qpsolvers_daqp-r1 --out benchmarks/figures/offtrack --force
 python benchmarks/tip_ablation.py --bench tip --results-md benchmarks/RESULTS.md --force
 python benchmarks/tip_ablation.py --bench tip_circle --results-md benchmarks/RESULTS.md --force
+python benchmarks/engine_table.py --results-md benchmarks/RESULTS.md
+# Not run here (about 2 h on 2 cores): the tip-over ablation on five seed terrains,
+#   hybrid-qp bench benchmarks/bench_tip_seeds.toml --no-progress
+#   python benchmarks/tip_ablation.py --bench tip_seeds --results-md benchmarks/RESULTS.md --force
