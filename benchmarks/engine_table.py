@@ -3,7 +3,8 @@
 Reads ``benchmarks/results/engines/results.csv`` (``hybrid-qp bench
 benchmarks/bench_engines.toml``) and ``benchmarks/results/paper/results.csv`` (``hybrid-qp
 bench benchmarks/bench_paper.toml``, the Pinocchio-engine runs) and writes, per pair, both
-statuses, how many numeric metrics were compared (timing and wall-clock entries excluded),
+statuses, how many numeric metrics were compared (timing and wall-clock entries excluded, as
+``compare_runs.py`` excludes them),
 and the largest difference ``|a - b| / max(1, |a|, |b|)`` and where it is. (Timing is not
 compared here: the two benches ran at different times; ``benchmarks/step_time.py`` times the
 engines in one run.)
@@ -21,6 +22,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+from compare_runs import _flat, _timing  # noqa: E402
 from paper_table import read_metrics  # noqa: E402
 from step_time import splice  # noqa: E402
 
@@ -29,26 +31,12 @@ PAIRS = (("paper_pinv", "paper_pinv_generated"),
          ("qp_qpsolvers_daqp", "qp_direct_daqp_generated"))
 """(reference run in bench_paper, run in bench_engines)."""
 
-SKIP = ("time", "wall", "real_time", "formulation", "solver", "run_dir", "scenario_file",
-        "started", "finished", "rss")
-
-
-def _flat(m: dict, pre: str = "") -> dict[str, object]:
-    out: dict[str, object] = {}
-    for k, v in m.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{pre}{k}."))
-        else:
-            out[f"{pre}{k}"] = v
-    return out
-
-
 def compare(a: dict, b: dict) -> tuple[int, float, str]:
     """(metrics compared, largest relative difference, its key)."""
     fa, fb = _flat(a), _flat(b)
     n, worst, where = 0, 0.0, "-"
     for k, va in fa.items():
-        if any(s in k for s in SKIP) or isinstance(va, bool):
+        if _timing(k) or isinstance(va, bool):
             continue
         vb = fb.get(k)
         if not isinstance(va, (int, float)) or not isinstance(vb, (int, float)):

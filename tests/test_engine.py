@@ -145,7 +145,6 @@ def test_state_cache_is_keyed_by_state(silo4_model, silo4_gen):
         for q, R in ((q1, R1), (q2, R2)):
             ref = PartitionedSystem.build(silo4_model, part, q, R)
             assert _max_diff(silo4_gen.system(part, q, R).M, ref.M) < TOL
-            q[0] += 0.0  # same values, same key
 
 
 @pytest.mark.parametrize("name", ["paper_pinv", "qp_qpsolvers_daqp", "qp_tipover_daqp"])

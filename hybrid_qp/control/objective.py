@@ -19,9 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_qp.control.base import ControlProblem
-from hybrid_qp.engine import KinematicsEngine
+from hybrid_qp.engine import KinematicsEngine, make_engine
 from hybrid_qp.robot.model import KinematicsModel
-from hybrid_qp.stability import stability_rates
 
 __all__ = ["ObjectiveValue", "evaluate_objective", "actuated_joint_indices", "z_to_velocity"]
 
@@ -85,9 +84,8 @@ def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: fl
         return ObjectiveValue(f=f, Lambda_to=float("nan"), lambdas=np.zeros(0),
                               margin=float("nan"), grad_act=grad, D_z=np.zeros((0, n_z)),
                               grad_posture=grad)
-    rates = (engine.stability_rates(problem.qj, problem.R_world_B, problem.contact_legs)
-             if engine is not None else
-             stability_rates(model, problem.qj, problem.R_world_B, problem.contact_legs))
+    engine = engine if engine is not None else make_engine(model)
+    rates = engine.stability_rates(problem.qj, problem.R_world_B, problem.contact_legs)
     V = z_to_velocity(problem, model.n_joints)
     D_z = rates.D @ V
     dLam = np.asarray(rates.dLambda)

@@ -66,6 +66,7 @@ from hybrid_qp.control.rows import (
     RowStep,
 )
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
+from hybrid_qp.engine.compiled import Buffered
 from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.robot.model import KinematicsModel
 
@@ -96,16 +97,8 @@ class CasadiQPStructure:
     build_time: float
 
     def __post_init__(self) -> None:
-        # evaluate through a FunctionBuffer bound to preallocated arrays: a keyword call with
-        # numpy <-> DM conversions costs ~110 us, the buffered evaluation ~1 us
-        n_w = self.fn.size1_out(0)
-        self._p = np.zeros(self.fn.size1_in(0))
-        self._out = [np.zeros(self.fn.numel_out(k)) for k in range(self.fn.n_out())]
-        self._buf, self._eval = self.fn.buffer()
-        self._buf.set_arg(0, memoryview(self._p))  # type: ignore[call-arg, arg-type]
-        for k, out in enumerate(self._out):
-            self._buf.set_res(k, memoryview(out))  # type: ignore[call-arg, arg-type]
-        self._shapes = ((n_w, n_w), (self.n_eq + self.n_ineq, n_w))
+        # a keyword call with numpy <-> DM conversions costs ~110 us, the buffered one ~1 us
+        self._call = Buffered(self.fn)
 
     @classmethod
     def build(cls, n_X: int, n_eq: int, n_des: int, n_a: int, slack: bool, weight: float,
@@ -185,11 +178,9 @@ class CasadiQPStructure:
     def data(self, A: np.ndarray, B1: np.ndarray, X0: np.ndarray, steps: Sequence[RowStep]
              ) -> tuple[np.ndarray, ...]:
         """``(H (n_w, n_w), c (n_w,), C (n_eq + n_ineq, n_w), h (n_ineq,), lb, ub (n_w,))``."""
-        self._p[:] = self.pack(A, B1, X0, steps)
-        self._eval()
-        H, c, C, h, lb, ub = self._out
-        return (H.reshape(self._shapes[0], order="F").copy(), c.copy(),
-                C.reshape(self._shapes[1], order="F").copy(), h.copy(), lb.copy(), ub.copy())
+        H, c, C, h, lb, ub = self._call(self.pack(A, B1, X0, steps))
+        return (H.copy(), c[:, 0].copy(), C.copy(), h[:, 0].copy(), lb[:, 0].copy(),
+                ub[:, 0].copy())
 
 
 def _checked(row: ConstraintRow, layout: RowLayout, form: Inequality | Bounds, w: ca.SX

@@ -34,7 +34,7 @@ import numpy as np
 from hybrid_qp.engine.compiled import Buffered, compile_function
 from hybrid_qp.partition import PartitionedSystem, PhasePartition
 from hybrid_qp.robot.model import KinematicsModel
-from hybrid_qp.robot.symbolic import symbolic_com, symbolic_limb
+from hybrid_qp.robot.symbolic import c_identifier, symbolic_com, symbolic_limb
 from hybrid_qp.stability import (
     StabilityRates,
     TipOver,
@@ -60,10 +60,6 @@ def _cross(a: ca.SX, b: ca.SX) -> ca.SX:
                       a[0] * b[1] - a[1] * b[0])
 
 
-def _c_name(text: str) -> str:
-    return "".join(ch if ch.isalnum() else "_" for ch in text)
-
-
 class GeneratedEngine:
     """Compiled kinematics of one robot (module docstring); same interface as
     :class:`hybrid_qp.engine.PinocchioEngine`.
@@ -77,7 +73,7 @@ class GeneratedEngine:
     def __init__(self, model: KinematicsModel) -> None:
         self.model = model
         d = model.description
-        self._tag = _c_name(d.name)
+        self._tag = c_identifier(d.name)
         qj, com, _ = symbolic_com(d)
         n = model.n_joints
         R = ca.SX.sym("R", 3, 3)

@@ -54,6 +54,7 @@ __all__ = [
     "symbolic_limb",
     "symbolic_model",
     "symbolic_com",
+    "c_identifier",
     "equations_text",
     "codegen",
     "select_limb",
@@ -103,7 +104,7 @@ class SymbolicLimb:
     @property
     def c_name(self) -> str:
         """The limb name made into a C identifier (prefix of the function names)."""
-        return _c_identifier(self.name)
+        return c_identifier(self.name)
 
     def functions(self) -> list[ca.Function]:
         """The five functions in :data:`FUNCTION_NAMES` order, then :attr:`all`."""
@@ -143,7 +144,9 @@ class SymbolicLimb:
 
 
 # --------------------------------------------------------------------------- helpers
-def _c_identifier(name: str) -> str:
+def c_identifier(name: str) -> str:
+    """``name`` made into a C identifier (non-word characters to ``_``, a leading digit
+    prefixed)."""
     s = re.sub(r"\W", "_", name)
     return s if re.match(r"[A-Za-z_]", s) else f"limb_{s}"
 
@@ -234,7 +237,7 @@ def symbolic_limb(limb: Limb) -> SymbolicLimb:
         "H": _adjoint_inverse(R, p),
         "J": Jq,
     }
-    cname = _c_identifier(limb.name)
+    cname = c_identifier(limb.name)
     fns = {key: ca.Function(f"{cname}_{key}", [q], [ca.densify(e)], ["q"], [key])
            for key, e in exprs.items()}
     allf = ca.Function(f"{cname}_kinematics", [q], [ca.densify(exprs[k]) for k in FUNCTION_NAMES],

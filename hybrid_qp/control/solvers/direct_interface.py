@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as spa
 
+from hybrid_qp.control.solvers.backends.daqp import EXIT_FLAGS
 from hybrid_qp.control.solvers.base import DEFAULT_PRIMAL_TOL, QPSolver
 from hybrid_qp.control.solvers.problem import QPProblem
 from hybrid_qp.control.solvers.result import BackendResult, QPDuals
@@ -77,6 +78,9 @@ class DirectSolver(QPSolver):
         unknown = sorted(set(self.options) - (_daqp_option_names() - _RESERVED))
         if unknown:
             raise SolverError(name, f"unknown option(s) {unknown} for daqp")
+        import daqp
+
+        self._solve_fn = daqp.solve
         self._kwargs = {**dict(spec.default_options), **self.options}
         self._shape: tuple[int, int, int] | None = None
 
@@ -102,8 +106,6 @@ class DirectSolver(QPSolver):
         self._shape = (n, m_in, m_eq)
 
     def _solve(self, problem: QPProblem, warm_start: np.ndarray | None) -> BackendResult:
-        import daqp
-
         P, G, A = (M.toarray() if spa.issparse(M) else M  # DAQP is dense
                    for M in (problem.P, problem.G, problem.A))
         n, m_in, m_eq = problem.n, problem.n_ineq, problem.n_eq
@@ -119,16 +121,14 @@ class DirectSolver(QPSolver):
             self._A[m_in:] = A
             self._bu[n + m_in:] = problem.b
         try:
-            x, _, flag, info = daqp.solve(P, problem.q, self._A, self._bu, self._bl,
-                                          self._sense, primal_start=warm_start,
-                                          **self._kwargs)
+            x, _, flag, info = self._solve_fn(P, problem.q, self._A, self._bu, self._bl,
+                                              self._sense, primal_start=warm_start,
+                                              **self._kwargs)
         except (TypeError, AttributeError) as exc:
             raise SolverError(self.name, f"backend rejected the call: {exc}") from exc
         except Exception as exc:  # numerical/problem failure inside the backend
             return BackendResult.failure(
                 exc, warm_start="none" if warm_start is None else "passed")
-        from hybrid_qp.control.solvers.backends.daqp import EXIT_FLAGS
-
         status = EXIT_FLAGS.get(int(flag), f"exit flag {int(flag)}")
         success = int(flag) > 0
         duals = None
