@@ -15,9 +15,14 @@ RandomQ = Callable[..., np.ndarray]
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Generated-engine libraries go to a scratch cache, never the user's ~/.cache."""
+    """Generated-engine libraries go to a scratch cache, never the user's ~/.cache; and the
+    generated functions run in CasADi's SX VM (HYBRID_QP_NO_COMPILE=1): the same values,
+    without one gcc build per function, mode/phase and support (seconds each) in every test
+    session. The tests that check the compiled libraries (VM == compiled, the cache, a
+    failing compiler) unset it themselves."""
     if "HYBRID_QP_CACHE" not in os.environ:
         os.environ["HYBRID_QP_CACHE"] = tempfile.mkdtemp(prefix="hybrid_qp_test_cache_")
+    os.environ.setdefault("HYBRID_QP_NO_COMPILE", "1")
 
 
 def _random_configuration(model: KinematicsModel, rng: np.random.Generator,

@@ -196,7 +196,7 @@ def test_vm_and_compiled_agree(silo4_model, monkeypatch, tmp_path):
     vm = GeneratedEngine(silo4_model)
     assert vm._kin.fn.class_name() == "SXFunction"
     monkeypatch.delenv("HYBRID_QP_NO_COMPILE")
-    native = make_engine(silo4_model, "generated")
+    native = GeneratedEngine(silo4_model)
     assert native._kin.fn.class_name() == "External"
     for qj, R in _states(silo4_model, 4, seed=8):
         assert _max_diff(vm.matrix(qj, R)[0], native.matrix(qj, R)[0]) < 1e-14
@@ -206,6 +206,7 @@ def test_vm_and_compiled_agree(silo4_model, monkeypatch, tmp_path):
 
 
 def test_compile_cache(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_QP_NO_COMPILE", raising=False)  # conftest: VM
     monkeypatch.setenv("HYBRID_QP_CACHE", str(tmp_path / "cache"))
     x = ca.SX.sym("x", 2)
     f = ca.Function("hq_test_square", [x], [x * x + 1.0])
@@ -222,6 +223,7 @@ def test_compile_cache(monkeypatch, tmp_path):
 
 
 def test_compile_failure_names_the_compiler(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_QP_NO_COMPILE", raising=False)  # conftest: VM
     monkeypatch.setenv("HYBRID_QP_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "false")
     x = ca.SX.sym("x")
@@ -230,6 +232,7 @@ def test_compile_failure_names_the_compiler(monkeypatch, tmp_path):
 
 
 def test_no_compiler_runs_the_vm(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_QP_NO_COMPILE", raising=False)  # conftest: VM
     monkeypatch.setenv("HYBRID_QP_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", "no-such-compiler-here")
     x = ca.SX.sym("x")

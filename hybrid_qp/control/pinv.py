@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import time
 
+import casadi as ca
 import numpy as np
 
 from hybrid_qp.control.base import (
@@ -31,9 +32,11 @@ from hybrid_qp.control.base import (
 )
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
+from hybrid_qp.control.generated_step import GeneratedStep, PseudoInverse, StepSymbolics
 from hybrid_qp.control.null_space import NullSpaceStep, null_space_step
 from hybrid_qp.control.objective import ObjectiveValue, evaluate_objective
 from hybrid_qp.engine import make_engine
+from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = ["PinvController", "pinv", "free_vector", "ILL_CONDITIONED"]
@@ -83,10 +86,16 @@ class PinvController:
         self._K: dict[int, np.ndarray] = {}
         self._prev_unk: dict[tuple[str, str], np.ndarray] = {}
         self._last_key: tuple[str, str] | None = None
+        # engine = "generated": the whole law from one compiled function per mode/phase and
+        # support (hybrid_qp.control.generated_step)
+        self._generate = cfg.engine == "generated"
+        self._gen: dict[tuple[object, ...], GeneratedStep] = {}
 
     def reset(self) -> None:
         self._prev_unk.clear()
         self._last_key = None
+        for g in self._gen.values():
+            g.order = None
 
     def set_fault(self, hook: SolverFaultHook | None) -> None:
         """Install the solver fault hook, called once per :meth:`solve`: ``nan`` makes the
@@ -126,6 +135,10 @@ class PinvController:
     def step(self, problem: ControlProblem) -> StepResult:
         """One control step. A failed or non-finite solve is reported, never raised: the
         documented safe command is then ``stop`` (zero actuated and wheel rates)."""
+        if self._generate:
+            res = self._step_generated(problem)
+            if res is not None:
+                return res
         t0 = time.perf_counter()
         sys = problem.system
         part = sys.part
@@ -167,6 +180,93 @@ class PinvController:
                           body_twist=sys.T_b @ z[sys.z_slices.body], status=status,
                           solver="pinv", fallback=fallback,
                           solve_time=time.perf_counter() - t0, eq_residual=res, extras=extras)
+
+
+    # ------------------------------------------------------------------ generated step
+    def _pinv_function(self, step: GeneratedStep, sym: StepSymbolics,
+                       order: tuple[int, ...] | None) -> tuple[ca.Function, str]:
+        """(12) and (19)-(20) of one support order as a function of the step's inputs."""
+        part = step.problem.system.part
+        mu2 = self.cfg.damping ** 2
+        pA = PseudoInverse(sym.A, mu2) if mu2 > 0.0 else sym.pinv_A
+        pA1 = PseudoInverse(sym.A1, mu2)
+        prev = ca.SX.sym("X_unk_prev", part.n_u)
+        X = pA.apply(sym.b) + sym.X0 - pA.apply(sym.A @ sym.X0)  # = A# b + N X0, as (12)
+        x_act_prev = pA1.apply(sym.b - sym.A2 @ prev)  # (19)-(20)
+        X_prev = ca.vertcat(x_act_prev, X[part.n_a:])
+        stats = ca.vertcat(sym.stats[:7], ca.fmin(pA.S.pivot_ratio(), pA1.S.pivot_ratio()))
+        res = [_max_abs(sym.A @ x - sym.b) for x in (X, X_prev)]
+        fn = ca.Function(step.tag("pinv", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt, prev],
+                         [ca.densify(x) for x in (stats, X, X_prev, ca.vertcat(*res), sym.T_b)])
+        return fn, (f"pinv step of {self.model.description.name} {part.mode}/{part.phase} "
+                    f"on legs {list(step.legs)}")
+
+    def _step_generated(self, problem: ControlProblem) -> StepResult | None:
+        """The law through its compiled function; None hands the step to the SVD path
+        (module :mod:`~hybrid_qp.control.generated_step`: rank, order, degenerate support).
+        Same statuses, fallbacks and extras as :meth:`step`, except ``cond_A``: the compiled
+        step reports ``pivot_ratio`` (``min d / max d`` of the normal matrices) instead."""
+        t0 = time.perf_counter()
+        sys = problem.system
+        part = sys.part
+        n_a = part.n_a
+        key = (part.mode, part.phase)
+        gkey = (part.mode, part.phase, tuple(problem.contact_legs))
+        g = self._gen.get(gkey)
+        if g is None:
+            assert isinstance(self.engine, GeneratedEngine)
+            g = GeneratedStep(self.model, self.cfg, self.engine, problem, self._pinv_function)
+            self._gen[gkey] = g
+        Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
+        prev = self._prev_unk.get(key) if self._last_key == key else None
+        use_prev = (self.cfg.unknown_estimate == "previous" and prev is not None
+                    and prev.shape == (part.n_u,) and bool(np.all(np.isfinite(prev))))
+        out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]),
+                prev if use_prev else np.zeros(part.n_u))
+        if out is None:  # before the fault hook: the reference path calls it once
+            return None
+        stats, X, X_prev, res, T_b = out
+        st = stats[:, 0]
+        fault = self.fault() if self.fault is not None else None
+        extras: dict[str, float] = {}
+        if fault is not None and fault != "nan":
+            status, fallback = f"failed:injected:{fault}", "stop"
+            Xc = np.zeros(n_a + part.n_u)
+        else:
+            extras = {"pivot_ratio": float(st[7]), "objective": float(st[0]),
+                      "margin": float(st[2]), "Lambda_to": float(st[1]),
+                      "null_space_norm": float(st[3]), "null_space_tip_norm": float(st[5]),
+                      "tip_rate": float(st[4])}
+            Xc = (X_prev if use_prev else X)[:, 0].copy()
+            status, fallback = "solved", ""
+            if fault == "nan":
+                Xc[:] = np.nan
+            if not np.all(np.isfinite(Xc)):
+                status, fallback = "failed:nan_in_solution", "stop"
+        if fallback == "stop":
+            Xc = np.zeros(n_a + part.n_u)
+            Y_cmd = np.zeros_like(Y_cmd)
+            self._prev_unk.pop(key, None)
+        else:
+            self._prev_unk[key] = Xc[n_a:].copy()
+        self._last_key = key
+        Y_cmd = np.where(np.isfinite(Y_cmd), Y_cmd, 0.0)
+        z, qj_dot = g.command(Xc, Y_cmd)
+        if fallback:
+            res_v = sys.residual(Xc, Y_cmd)
+        else:
+            res_v = float(res[1 if use_prev else 0, 0])
+        return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot,
+                          body_twist=T_b @ z[sys.z_slices.body], status=status,
+                          solver="pinv", fallback=fallback,
+                          solve_time=time.perf_counter() - t0, eq_residual=res_v, extras=extras)
+
+
+def _max_abs(v: ca.SX) -> ca.SX:
+    out = ca.SX(0.0)
+    for i in range(v.shape[0]):
+        out = ca.fmax(out, ca.fabs(v[i]))
+    return out
 
 
 register_formulation("pinv", PinvController)

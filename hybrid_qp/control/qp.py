@@ -50,6 +50,13 @@ from hybrid_qp.control.base import (
 )
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
+from hybrid_qp.control.generated_step import (
+    CommandMap,
+    GeneratedStep,
+    StepSymbolics,
+    qp_parameters,
+    rows_generate,
+)
 from hybrid_qp.control.null_space import NullSpaceStep
 from hybrid_qp.control.objective import (
     ObjectiveValue,
@@ -67,10 +74,12 @@ from hybrid_qp.control.rows import (
 )
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
 from hybrid_qp.engine.compiled import Buffered
+from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import HybridQPError
+from hybrid_qp.partition import PartitionedSystem
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["QPController", "CasadiQPStructure", "BuiltQP", "injected_solution"]
+__all__ = ["QPController", "CasadiQPStructure", "BuiltQP", "GeneratedQP", "injected_solution"]
 
 
 @dataclass
@@ -234,10 +243,16 @@ class QPController:
         self._pinv = PinvController(model, cfg)
         self._structures: dict[tuple[object, ...], CasadiQPStructure] = {}
         self._warm: dict[tuple[str, str], np.ndarray] = {}
+        # engine = "generated" with rows that all have symbolic parameter paths: the whole
+        # step's data from one compiled function (hybrid_qp.control.generated_step)
+        self._generate = cfg.engine == "generated" and rows_generate(self.rows)
+        self._gen: dict[tuple[object, ...], GeneratedStep] = {}
 
     def reset(self) -> None:
         self._warm.clear()
         self._pinv.reset()
+        for g in self._gen.values():
+            g.order = None
 
     def set_fault(self, hook: SolverFaultHook | None) -> None:
         """Install the solver fault hook, called once per backend solve (its fallback pinv
@@ -273,16 +288,7 @@ class QPController:
         steps = [row.numeric(ctx) for row in self.rows]
         st = self.structure(part.mode, part.phase, n_X, n_eq, part.n_d, part.n_a, steps)
         H, c, C, h, lb, ub = st.data(sys.A, sys.B1, X0, steps)
-        bound_names = [""] * H.shape[0]
-        for xi, j in enumerate(sys.joints_of(part.act)):
-            bound_names[xi] = model.joint_names[j]
-        row_names: list[str] = []
-        for s, is_bounds in zip([s for s in steps if not s.layout.inactive], st.is_bounds):
-            if is_bounds:
-                for col, name in zip(s.layout.columns, s.names):
-                    bound_names[col] = name
-            else:
-                row_names += s.names
+        bound_names, row_names = _names(model, sys, steps, st)
         ineq = st.n_ineq > 0
         # the data function's outputs have the built shapes and lb <= ub (clipped there)
         prob = QPProblem.trusted(P=H, q=c, A=C[:n_eq], b=sys.B @ Y_cmd,
@@ -299,11 +305,100 @@ class QPController:
         return injected_solution(kind, prob.P.shape[0], self.solver.name)
 
     def step(self, problem: ControlProblem) -> StepResult:
+        if self._generate:
+            res = self._step_generated(problem, self._generated_step(problem))
+            if res is not None:
+                return res
+        built, Y_cmd, obj = self.build(problem)
+        sys = problem.system
+        meta = _RowNames.of(built)
+        return self._complete(problem, built.problem, built.n_X, built.n_s, meta, Y_cmd,
+                              built.build_time, sys.A, sys.T_b,
+                              lambda X: assemble_command(self.model, problem, X, Y_cmd),
+                              {"objective": obj.f, "margin": obj.margin,
+                               "Lambda_to": obj.Lambda_to, **built.null_space.extras()})
+
+    # ------------------------------------------------------------------ generated step
+    def _generated_step(self, problem: ControlProblem) -> GeneratedStep:
+        """The compiled step of this mode/phase and support (built on first use)."""
+        part = problem.system.part
+        key = (part.mode, part.phase, tuple(problem.contact_legs))
+        g = self._gen.get(key)
+        if g is None:
+            engine = self._pinv.engine
+            assert isinstance(engine, GeneratedEngine)
+            g = GeneratedStep(self.model, self.cfg, engine, problem,
+                              lambda step, sym, order: self._qp_function(problem, step, sym,
+                                                                         order))
+            self._gen[key] = g
+        return g
+
+    def _qp_function(self, problem: ControlProblem, g: GeneratedStep, sym: StepSymbolics,
+                     order: tuple[int, ...] | None) -> tuple[ca.Function, str]:
+        """The QP data of one support order as a function of the step's inputs."""
+        cfg = self.cfg
+        sys = problem.system
+        part = sys.part
+        obj = evaluate_objective(self.model, problem, cfg.k_to, self._pinv.K(part.n_a),
+                                 self._pinv.engine)
+        Y_cmd = problem.Y_rate + cfg.kappa * problem.E
+        ctx = RowContext(self.model, problem, obj, Y_cmd)
+        steps = [row.numeric(ctx) for row in self.rows]
+        n_X, n_eq = part.n_a + part.n_u, sys.A.shape[0]
+        st = self.structure(part.mode, part.phase, n_X, n_eq, part.n_d, part.n_a, steps)
+        H, c, C, h, lb, ub = st.fn(qp_parameters(st.slack, sym, steps, self.rows, ctx, part))
+        g.meta = _RowNames.build(self.model, sys, steps, st)
+        fn = ca.Function(g.tag("qp", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt],
+                         [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A,
+                                                  sym.T_b)])
+        return fn, (f"QP step of {self.model.description.name} {part.mode}/{part.phase} "
+                    f"on legs {list(g.legs)}")
+
+    def generated_qp(self, problem: ControlProblem) -> GeneratedQP | None:
+        """This step's QP from the compiled step (``engine = "generated"``), or None when
+        the step takes the Python path (rows without a symbolic parameter path, a rank
+        or support the compiled step hands back: :mod:`~hybrid_qp.control.generated_step`).
+        """
+        if not self._generate:
+            return None
+        t0 = time.perf_counter()
+        g = self._generated_step(problem)
+        Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
+        out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]))
+        if out is None:
+            return None
+        stats, H, c, C, h, lb, ub, b, A, T_b = out
+        meta: _RowNames = g.meta
+        n_eq = A.shape[0]
+        ineq = meta.n_ineq > 0
+        prob = QPProblem.trusted(P=H.copy(), q=c[:, 0].copy(), A=C[:n_eq].copy(),
+                                 b=b[:, 0].copy(), G=C[n_eq:].copy() if ineq else None,
+                                 h=h[:, 0].copy() if ineq else None, lb=lb[:, 0].copy(),
+                                 ub=ub[:, 0].copy())
+        st = stats[:, 0]
+        extras = {"objective": float(st[0]), "margin": float(st[2]),
+                  "Lambda_to": float(st[1]), "null_space_norm": float(st[3]),
+                  "null_space_tip_norm": float(st[5]), "tip_rate": float(st[4])}
+        return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A.copy(), T_b.copy(), extras,
+                           g.command, time.perf_counter() - t0)
+
+    def _step_generated(self, problem: ControlProblem, g: GeneratedStep) -> StepResult | None:
+        q = self.generated_qp(problem)
+        if q is None:
+            return None
+        command, Y_cmd = q.command, q.Y_cmd
+        return self._complete(problem, q.problem, q.n_X, q.names.n_s, q.names, Y_cmd,
+                              q.build_time, q.A, q.T_b, lambda X: command(X, Y_cmd), q.extras)
+
+    # ------------------------------------------------------------------ solve, command
+    def _complete(self, problem: ControlProblem, prob: QPProblem, n_X: int, n_s: int,
+                  names: _RowNames, Y_cmd: np.ndarray, build_time: float, A: np.ndarray,
+                  T_b: np.ndarray, command, extras: dict[str, float]  # noqa: ANN001
+                  ) -> StepResult:
+        """Solve the built QP and turn its answer (or the fallback's) into the step result."""
         sys = problem.system
         part = sys.part
         key = (part.mode, part.phase)
-        built, Y_cmd, obj = self.build(problem)
-        prob = built.problem
         warm = self._warm.get(key)
         if warm is not None and warm.shape[0] != prob.P.shape[0]:
             warm = None
@@ -313,7 +408,7 @@ class QPController:
         if sol.found and x is not None and np.all(np.isfinite(x)):
             status = "solved"
             self._warm[key] = x.copy()
-            X = x[:built.n_X]
+            X = x[:n_X]
         else:
             status = f"failed:{sol.status if sol.found else (sol.status or 'failed')}"
             self._warm.pop(key, None)
@@ -323,43 +418,122 @@ class QPController:
                 X = np.concatenate([fb.x_act, fb.x_unk])
             else:
                 fallback = "stop"
-                X = np.zeros(built.n_X)
+                X = np.zeros(n_X)
         slack_max = 0.0
-        n_s = built.n_s
         if not fallback and n_s and x is not None:
-            s_vec = x[built.n_X:built.n_X + n_s] - x[built.n_X + n_s:]
+            s_vec = x[n_X:n_X + n_s] - x[n_X + n_s:]
             slack_max = float(np.max(np.abs(s_vec)))
         active: list[str] = []
         if not fallback:
-            tol = 1e-7
-            for i, name in enumerate(built.bound_names):
-                if not name:
-                    continue
-                hi, lo = prob.ub[i], prob.lb[i]
-                if np.isfinite(hi) and X[i] >= hi - tol * max(1.0, abs(hi)):
-                    active.append(f"{name}:upper")
-                elif np.isfinite(lo) and X[i] <= lo + tol * max(1.0, abs(lo)):
-                    active.append(f"{name}:lower")
-            if prob.G is not None and prob.h is not None and x is not None:
-                viol = prob.G @ x - prob.h
-                active += [n for n, v in zip(built.row_names, viol) if v > -1e-7]
-        z, qj_dot = assemble_command(self.model, problem, X, Y_cmd)
-        body_twist = sys.T_b @ z[sys.z_slices.body]
+            active = names.active(X, x, prob)
+        z, qj_dot = command(X)
+        body_twist = T_b @ z[sys.z_slices.body]
         if fallback == "stop":
             qj_dot[actuated_joint_indices(problem)] = 0.0
             for li in self.model.legs:
                 if li.wheel is not None:
                     qj_dot[li.wheel] = 0.0
             body_twist = np.zeros(6)
+        eq_residual = float(np.max(np.abs(A @ X - prob.b))) if len(X) else 0.0
         return StepResult(x_act=X[:part.n_a], x_unk=X[part.n_a:], z=z, qj_dot=qj_dot,
                           body_twist=body_twist,
                           status=status, solver=self.cfg.solver, fallback=fallback,
-                          build_time=built.build_time, solve_time=sol.solve_time,
-                          active=active, eq_residual=sys.residual(X, Y_cmd),
-                          extras={"objective": obj.f, "margin": obj.margin,
-                                  "Lambda_to": obj.Lambda_to, "iterations": sol.iterations,
-                                  "solver_status": sol.status, "slack_max": slack_max,
-                                  **built.null_space.extras()})
+                          build_time=build_time, solve_time=sol.solve_time,
+                          active=active, eq_residual=eq_residual,
+                          extras={**extras, "iterations": sol.iterations,
+                                  "solver_status": sol.status, "slack_max": slack_max})
+
+
+@dataclass(frozen=True)
+class GeneratedQP:
+    """One step's QP from the compiled step, and what the step result needs of it.
+
+    Attributes:
+        problem: The numeric QP (same layout as :meth:`QPController.build`'s).
+        n_X: Size of X; names: the bounds' and rows' names.
+        Y_cmd: (n_d + n_k,) the commanded rates; A: (n_eq, n_X) of (10); T_b: (6, 6).
+        extras: objective, margin, Lambda_to and the null-space step's norms.
+        command: ``X, Y_cmd -> (z, qj_dot)``; build_time: [s].
+    """
+
+    problem: QPProblem
+    n_X: int
+    names: _RowNames
+    Y_cmd: np.ndarray
+    A: np.ndarray
+    T_b: np.ndarray
+    extras: dict[str, float]
+    command: CommandMap
+    build_time: float
+
+
+@dataclass
+class _RowNames:
+    """Names of a built QP's bounds and inequality rows, and the active-set test on them.
+
+    Attributes:
+        n_ineq, n_s: Inequality rows and slacked quantities.
+        bound_idx: (k,) indices into ``w`` of the named (joint) bounds.
+        bound_labels: Their names.
+        row_names: One per inequality row.
+    """
+
+    n_ineq: int
+    n_s: int
+    bound_idx: np.ndarray
+    bound_labels: list[str]
+    row_names: list[str]
+
+    @classmethod
+    def of(cls, built: BuiltQP) -> _RowNames:
+        idx = [i for i, nm in enumerate(built.bound_names) if nm]
+        G = built.problem.G
+        return cls(0 if G is None else G.shape[0], built.n_s, np.array(idx, dtype=int),
+                   [built.bound_names[i] for i in idx], list(built.row_names))
+
+    @classmethod
+    def build(cls, model: KinematicsModel, sys: PartitionedSystem, steps: Sequence[RowStep],
+              st: CasadiQPStructure) -> _RowNames:
+        bound_names, row_names = _names(model, sys, steps, st)
+        idx = [i for i, nm in enumerate(bound_names) if nm]
+        return cls(st.n_ineq, st.n_s, np.array(idx, dtype=int),
+                   [bound_names[i] for i in idx], row_names)
+
+    def active(self, X: np.ndarray, x: np.ndarray | None, prob: QPProblem) -> list[str]:
+        """``name:upper`` / ``name:lower`` of the bounds ``X`` sits on (relative tolerance
+        1e-7), then the inequality rows within 1e-7 of their bound."""
+        tol = 1e-7
+        out: list[str] = []
+        if self.bound_idx.size:
+            i = self.bound_idx
+            Xi, hi, lo = X[i], prob.ub[i], prob.lb[i]
+            fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
+            hi, lo = np.where(fin_hi, hi, 0.0), np.where(fin_lo, lo, 0.0)  # no inf - inf
+            up = fin_hi & (Xi >= hi - tol * np.maximum(1.0, np.abs(hi)))
+            down = ~up & fin_lo & (Xi <= lo + tol * np.maximum(1.0, np.abs(lo)))
+            for k in np.flatnonzero(up | down):
+                out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
+        if prob.G is not None and prob.h is not None and x is not None:
+            viol = prob.G @ x - prob.h
+            out += [self.row_names[k] for k in np.flatnonzero(viol > -1e-7)]
+        return out
+
+
+def _names(model: KinematicsModel, sys: PartitionedSystem, steps: Sequence[RowStep],
+           st: CasadiQPStructure) -> tuple[list[str], list[str]]:
+    """``(bound name per variable of w ("" for none), inequality row names)``."""
+    n_w = st.n_X + 2 * st.n_s
+    bound_names = [""] * n_w
+    for xi, j in enumerate(sys.joints_of(sys.part.act)):
+        bound_names[xi] = model.joint_names[j]
+    row_names: list[str] = []
+    for s, is_bounds in zip([s for s in steps if not s.layout.inactive], st.is_bounds):
+        if is_bounds:
+            for col, name in zip(s.layout.columns, s.names):
+                bound_names[col] = name
+        else:
+            row_names += s.names
+    return bound_names, row_names
 
 
 register_formulation("qp", QPController)

@@ -100,12 +100,14 @@ class GeneratedEngine:
         self._qj, self._P, self._com, self._up_sym = qj, P, com, ca.SX.sym("up", 3)
         fn = ca.Function(f"hq_kinematics_{self._tag}", [qj, R],
                          [ca.densify(x) for x in (M, T_b, P, com, up)])
+        self.kinematics_sx = fn
         self._kin = Buffered(compile_function(fn, f"kinematics of {d.name}"))
         self.joints = np.concatenate([np.asarray(c, dtype=int) for c in chains]) if chains \
             else np.zeros(0, dtype=int)
         self.legs = tuple(li.limb.name for li in legs)
         self._n = n
         self._tip: dict[tuple[tuple[int, ...], tuple[int, ...]], Buffered] = {}
+        self._tip_sx: dict[tuple[tuple[int, ...], tuple[int, ...]], ca.Function] = {}
         self._key: tuple[bytes, bytes] | None = None
         self._vals: list[np.ndarray] = []
 
@@ -138,10 +140,13 @@ class GeneratedEngine:
         return P, c[:, 0], up[:, 0]
 
     # ------------------------------------------------------------------ tip-over
-    def _tip_function(self, legs: tuple[int, ...], order: tuple[int, ...]) -> Buffered:
+    def tip_sx(self, legs: tuple[int, ...], order: tuple[int, ...]) -> ca.Function:
+        """The SX function ``(qj, up) -> (lambda (m,), D (m, 6 + n), dLambda (1, 6 + n))``
+        of the carrying ``legs`` (model leg indices) in counter-clockwise ``order`` (indices
+        into ``legs``), uncompiled (the generated control step inlines it)."""
         key = (legs, order)
-        fn = self._tip.get(key)
-        if fn is None:
+        sx = self._tip_sx.get(key)
+        if sx is None:
             u_raw = self._up_sym
             u = u_raw / ca.norm_2(u_raw)
             c = self._com
@@ -167,6 +172,14 @@ class GeneratedEngine:
                     + "".join(map(str, order)))
             sx = ca.Function(name, [self._qj, u_raw], [ca.densify(lam_v), ca.densify(D),
                                                       ca.densify(dL)])
+            self._tip_sx[key] = sx
+        return sx
+
+    def _tip_function(self, legs: tuple[int, ...], order: tuple[int, ...]) -> Buffered:
+        key = (legs, order)
+        fn = self._tip.get(key)
+        if fn is None:
+            sx = self.tip_sx(legs, order)
             fn = Buffered(compile_function(sx, f"tip-over rates of {self.model.description.name}"
                                                f" on legs {list(legs)}"))
             self._tip[key] = fn

@@ -14,8 +14,13 @@ variables it bounds), the parameter values, and the names of its rows. The layou
 CasADi structure of the step: the first time a layout is seen, the QP calls
 :meth:`~ConstraintRow.symbolic` with CasADi symbols of the decision ``X`` (n_X,) and of the
 row's parameters and stacks the expressions it returns into one function of the whole step;
-later steps only fill in the parameter values. A code generator can build the whole step
-from the same row definitions.
+later steps only fill in the parameter values.
+
+**Generated steps.** A row that also implements :meth:`~ConstraintRow.parameters` (its
+parameters as CasADi expressions of the step's symbolic inputs, :class:`RowSymbols`) can be
+compiled into the whole control step (:mod:`hybrid_qp.control.generated_step`); such a row
+promises that its layout depends only on the mode/phase and the legs in contact, not on the
+rest of the state. A row without it keeps a formulation on the Python path.
 
 **Two forms** (mink's ``Constraint(G, h)`` and pink's limits are the models):
 
@@ -53,6 +58,7 @@ __all__ = [
     "RowContext",
     "RowLayout",
     "RowStep",
+    "RowSymbols",
     "register_row",
     "row_class",
     "row_from_table",
@@ -75,6 +81,28 @@ class RowContext:
     problem: ControlProblem
     objective: ObjectiveValue
     Y_cmd: np.ndarray
+
+
+@dataclass(frozen=True)
+class RowSymbols:
+    """What a row's symbolic parameter path may read: the generated step's inputs and the
+    tip-over quantities as CasADi expressions of them.
+
+    Attributes:
+        qj: (n_joints,) joint positions; dt: (1,) control period [s];
+        Y_cmd: (n_d + n_k,) commanded rates ``Y' + kappa E``.
+        lambdas: (m,) edge measures, D_z: (m, n_z) their rate rows (None with fewer than
+            three legs in contact).
+        X, Y: Index arrays into ``z`` of ``X`` and ``Y`` (numbers, not symbols).
+    """
+
+    qj: ca.SX
+    dt: ca.SX
+    Y_cmd: ca.SX
+    lambdas: ca.SX | None
+    D_z: ca.SX | None
+    X: np.ndarray
+    Y: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -151,6 +179,17 @@ class ConstraintRow(abc.ABC):
                  ) -> Inequality | Bounds:
         """The row's expressions of the decision ``X`` (n_X,) and parameter symbols ``p``
         (one per ``layout.params`` entry, of its shape)."""
+
+    def parameters(self, ctx: RowContext, sym: RowSymbols, step: RowStep
+                   ) -> Mapping[str, ca.SX | ca.DM | np.ndarray]:
+        """The parameters of :meth:`numeric` as expressions of ``sym`` (one per
+        ``step.layout.params`` entry, of its shape), for a generated step.
+
+        ``ctx`` and ``step`` are a numeric step of the same mode/phase and support: read the
+        structure (columns, joints) from them, never state values. Optional: the default
+        raises NotImplementedError, and the formulation keeps its Python path.
+        """
+        raise NotImplementedError(f"row {type(self).__name__} has no symbolic parameter path")
 
 
 _ROWS: dict[str, type[ConstraintRow]] = {}

@@ -24,7 +24,14 @@ import casadi as ca
 import numpy as np
 
 from hybrid_qp.config import Fields
-from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
+from hybrid_qp.control.rows.base import (
+    Bounds,
+    RowContext,
+    RowLayout,
+    RowStep,
+    RowSymbols,
+    register_row,
+)
 from hybrid_qp.control.rows.joint_set import JointSetRow
 
 __all__ = ["MAX_LIMIT_MARGIN", "JointPositionRow"]
@@ -54,6 +61,12 @@ class JointPositionRow(JointSetRow):
         values = {"q": ctx.problem.qj[joints], "lower": m.lower[joints],
                   "upper": m.upper[joints], "dt": np.array([ctx.problem.dt])}
         return RowStep(layout, values, [m.joint_names[j] for j in joints])
+
+    def parameters(self, ctx: RowContext, sym: RowSymbols, step: RowStep
+                   ) -> Mapping[str, ca.SX | np.ndarray]:
+        _, joints = self.columns(ctx)
+        return {"q": sym.qj[joints], "lower": step.values["lower"].reshape(-1, 1),
+                "upper": step.values["upper"].reshape(-1, 1), "dt": sym.dt}
 
     def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Bounds:
         q, dt = p["q"], p["dt"]

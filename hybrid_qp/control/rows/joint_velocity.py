@@ -14,7 +14,14 @@ import casadi as ca
 import numpy as np
 
 from hybrid_qp.config import Fields
-from hybrid_qp.control.rows.base import Bounds, RowContext, RowLayout, RowStep, register_row
+from hybrid_qp.control.rows.base import (
+    Bounds,
+    RowContext,
+    RowLayout,
+    RowStep,
+    RowSymbols,
+    register_row,
+)
 from hybrid_qp.control.rows.joint_set import JointSetRow
 
 __all__ = ["JointVelocityRow"]
@@ -38,6 +45,10 @@ class JointVelocityRow(JointSetRow):
             v = v * np.array([wheel_radius[j] for j in joints])
         return RowStep(layout, {"v": v},
                        [ctx.model.joint_names[j] for j in joints])
+
+    def parameters(self, ctx: RowContext, sym: RowSymbols, step: RowStep
+                   ) -> Mapping[str, np.ndarray]:
+        return {"v": np.asarray(step.values["v"], dtype=float).reshape(-1, 1)}  # constants
 
     def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Bounds:
         return Bounds(layout.columns, -p["v"], p["v"])

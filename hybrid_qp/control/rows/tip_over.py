@@ -32,6 +32,7 @@ from hybrid_qp.control.rows.base import (
     RowContext,
     RowLayout,
     RowStep,
+    RowSymbols,
     register_row,
 )
 
@@ -64,6 +65,13 @@ class TipOverRow(ConstraintRow):
         values = {"lam": obj.lambdas, "D_X": obj.D_z[:, part.X],
                   "dlam_Y": obj.D_z[:, part.Y] @ ctx.Y_cmd, "dt": np.array([ctx.problem.dt])}
         return RowStep(layout, values, [f"tip_over:edge{k}" for k in range(m)])
+
+    def parameters(self, ctx: RowContext, sym: RowSymbols, step: RowStep
+                   ) -> Mapping[str, ca.SX]:
+        assert sym.lambdas is not None and sym.D_z is not None  # active: a support polygon
+        X, Y = [int(i) for i in sym.X], [int(i) for i in sym.Y]
+        return {"lam": sym.lambdas, "D_X": sym.D_z[:, X], "dlam_Y": sym.D_z[:, Y] @ sym.Y_cmd,
+                "dt": sym.dt}
 
     def symbolic(self, X: ca.SX, p: Mapping[str, ca.SX], layout: RowLayout) -> Inequality:
         lam, dt = p["lam"], p["dt"]
