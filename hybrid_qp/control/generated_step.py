@@ -23,8 +23,9 @@ measure (14)-(16) and its rates, the free vector ``X0`` of (12)-(13) (both
 
 Pseudo-inverses. ``A`` (n_eq, n_X) enters through the normal equations of its short side:
 ``A# v = A' S^-1 v``, ``S = A A'`` when ``n_eq <= n_X``, else ``A# v = S^-1 A' v``, ``S = A' A``
-(likewise ``A1``), with ``S^-1`` applied by an unrolled ``L D L'`` factorisation. That is
-the Moore-Penrose inverse exactly when ``A`` has full rank on its short side. The
+(likewise ``A1``), with ``S^-1`` applied by CasADi's ``L D L'`` factorisation
+(``casadi.ldl``). That is the Moore-Penrose inverse exactly when ``A`` has full rank on its
+short side. The
 factorisation's pivots lie between the extreme eigenvalues of ``S``; the step reports the
 smallest pivot ratio ``min d / max d`` and hands the step to the reference (SVD) path of
 the formulation when it is below :data:`RANK_TOL` (``cond(A) >~ 1e4``): a rank-deficient or
@@ -88,48 +89,21 @@ def rows_generate(rows: Sequence[ConstraintRow]) -> bool:
 
 # ---------------------------------------------------------------------------- linear algebra
 class _NormalSolve:
-    """``S^-1`` by an unrolled ``L D L'`` of a symmetric positive definite SX matrix."""
+    """``S^-1`` by CasADi's ``L D L'`` (:func:`casadi.ldl`, its permutation from the
+    sparsity pattern only, so no value pivoting) of a symmetric positive definite SX matrix."""
 
     def __init__(self, S: ca.SX) -> None:
-        n = S.shape[0]
-        s = [[S[i, j] for j in range(n)] for i in range(n)]
-        L: list[list[ca.SX]] = [[ca.SX(0.0)] * n for _ in range(n)]
-        d: list[ca.SX] = []
-        for j in range(n):
-            dj = s[j][j]
-            for k in range(j):
-                dj = dj - L[j][k] * L[j][k] * d[k]
-            d.append(dj)
-            for i in range(j + 1, n):
-                lij = s[i][j]
-                for k in range(j):
-                    lij = lij - L[i][k] * L[j][k] * d[k]
-                L[i][j] = lij / dj
-        self.n, self.L, self.d = n, L, d
+        self.n = S.shape[0]
+        if self.n:
+            self.D, self.LT, self.p = ca.ldl(S)
 
     def solve(self, b: ca.SX) -> ca.SX:
-        n, L, d = self.n, self.L, self.d
-        y: list[ca.SX] = []
-        for i in range(n):
-            yi = b[i]
-            for k in range(i):
-                yi = yi - L[i][k] * y[k]
-            y.append(yi)
-        x: list[ca.SX] = [ca.SX(0.0)] * n
-        for i in reversed(range(n)):
-            xi = y[i] / d[i]
-            for k in range(i + 1, n):
-                xi = xi - L[k][i] * x[k]
-            x[i] = xi
-        return ca.vertcat(*x) if n else ca.SX(0, 1)
+        return ca.ldl_solve(b, self.D, self.LT, self.p) if self.n else ca.SX(0, 1)
 
     def pivot_ratio(self) -> ca.SX:
-        if not self.d:
+        if not self.n:
             return ca.SX(1.0)
-        lo, hi = self.d[0], self.d[0]
-        for v in self.d[1:]:
-            lo, hi = ca.fmin(lo, v), ca.fmax(hi, v)
-        return lo / hi
+        return ca.mmin(self.D) / ca.mmax(self.D)
 
 
 class PseudoInverse:

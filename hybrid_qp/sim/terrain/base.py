@@ -70,7 +70,11 @@ def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
     Returns:
         ``(-gx, -gy, 1) / sqrt(1 + gx^2 + gy^2)``, shape ``broadcast(gx, gy).shape + (3,)``.
     """
-    gxa, gya = np.broadcast_arrays(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
+    if (type(gx) is np.ndarray and type(gy) is np.ndarray and gx.shape == gy.shape
+            and gx.dtype == gy.dtype == np.float64):
+        gxa, gya = gx, gy  # already what the broadcast below would give
+    else:
+        gxa, gya = np.broadcast_arrays(np.asarray(gx, dtype=float), np.asarray(gy, dtype=float))
     n = np.empty(gxa.shape + (3,))
     n[..., 0] = -gxa
     n[..., 1] = -gya

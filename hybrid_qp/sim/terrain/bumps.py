@@ -135,6 +135,15 @@ class BumpTerrain(TerrainBase):
             for _, _, ws, H, _ in self._scalar_terms(float(x), float(y)):
                 hs += H * ws * ws * ws
             return float(hs)
+        if (type(x) is np.ndarray and type(y) is np.ndarray and x.ndim == 1
+                and x.shape == y.shape and x.dtype == y.dtype == np.float64
+                and x.size * len(self.bumps) <= _CHUNK):  # as in gradient
+            dx = x[:, None] - self._cx
+            dy = y[:, None] - self._cy
+            w = np.maximum(1.0 - (dx * dx + dy * dy) * self._inv_r2, 0.0)
+            h = np.full(x.size, self.base)
+            h += (self._h * w**3).sum(axis=1)
+            return h
         xa, _, scalar = as_xy(x, y)
         h = np.full(xa.size, self.base)
         for sl, _dx, _dy, w in self._chunks(x, y):
@@ -149,6 +158,16 @@ class BumpTerrain(TerrainBase):
                 sx += cs * dxs
                 sy += cs * dys
             return sx, sy
+        if (type(x) is np.ndarray and type(y) is np.ndarray and x.ndim == 1
+                and x.shape == y.shape and x.dtype == y.dtype == np.float64
+                and x.size * len(self.bumps) <= _CHUNK):
+            # the common small query (a few contact points): the same arithmetic as the
+            # general path below, without its broadcasting and chunking
+            dx = x[:, None] - self._cx
+            dy = y[:, None] - self._cy
+            w = np.maximum(1.0 - (dx * dx + dy * dy) * self._inv_r2, 0.0)
+            c = -6.0 * self._h * w * w * self._inv_r2
+            return (c * dx).sum(axis=1), (c * dy).sum(axis=1)
         xa, _, scalar = as_xy(x, y)
         gx = np.zeros(xa.size)
         gy = np.zeros(xa.size)
