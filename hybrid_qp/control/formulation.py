@@ -12,7 +12,9 @@ the file, the field, the value and the range)::
                                      # (relative: to this file's directory)
     engine = "pinocchio"             # who evaluates (10) and the tip-over rates
                                      # (hybrid_qp.engine): "pinocchio" (the reference) or
-                                     # "generated" (the symbolic twin compiled to C)
+                                     # "generated" (the symbolic twin compiled to C; the
+                                     # whole control step is then one compiled function,
+                                     # hybrid_qp.control.generated_step)
     [gains]
     kappa = 8.0                      # error feedback gain [1/s], eqs. (18)-(22); [0, 1e3]
     null_space = 1.0                 # k in the null-space step -k (I - A#A) Gamma, eq. (12);

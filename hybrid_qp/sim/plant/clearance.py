@@ -54,31 +54,9 @@ def disc_lowest_points(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
                             CLEARANCE_ITER)[0]
 
 
-_last: list = [None, None]  # [(model, terrain, state bytes), Clearance] of the last call
-
-
 def leg_clearance(model: KinematicsModel, terrain: Terrain, qj: np.ndarray,
                   T_world_B: pin.SE3) -> Clearance:
-    """The clearance of every leg of ``model`` at ``(T_world_B, qj)`` above ``terrain``.
-
-    The last result is kept: the closed loop asks twice for the same state and terrain (the
-    row's log after a plant step, the reference's feedback at the next step) when the
-    controller's map is the true terrain. Its arrays are read-only.
-    """
-    key = (model, terrain, np.asarray(qj, dtype=float).tobytes()
-           + T_world_B.homogeneous.tobytes())
-    k0 = _last[0]
-    if k0 is not None and k0[0] is model and k0[1] is terrain and k0[2] == key[2]:
-        return _last[1]
-    out = _leg_clearance(model, terrain, qj, T_world_B)
-    for a in (out.point, out.clearance, out.terrain_z):
-        a.flags.writeable = False
-    _last[0], _last[1] = key, out
-    return out
-
-
-def _leg_clearance(model: KinematicsModel, terrain: Terrain, qj: np.ndarray,
-                   T_world_B: pin.SE3) -> Clearance:
+    """The clearance of every leg of ``model`` at ``(T_world_B, qj)`` above ``terrain``."""
     pts = np.empty((len(model.legs), 3))
     wheel = []
     hubs, axles, radii = [], [], []
