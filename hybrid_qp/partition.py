@@ -231,14 +231,27 @@ class PartitionedSystem:
 
     part: PhasePartition
     M: np.ndarray
-    A1: np.ndarray
-    A2: np.ndarray
-    B1: np.ndarray
-    B2: np.ndarray
     T_b: np.ndarray
     joints: np.ndarray
     legs: tuple[str, ...]
     comp: Composite | None = None
+
+    # the blocks of (10), sliced from M on first use (a compiled control step reads none)
+    @cached_property
+    def A1(self) -> np.ndarray:
+        return self.M[:, self.part.act]
+
+    @cached_property
+    def A2(self) -> np.ndarray:
+        return self.M[:, self.part.unk]
+
+    @cached_property
+    def B1(self) -> np.ndarray:
+        return -self.M[:, self.part.des]
+
+    @cached_property
+    def B2(self) -> np.ndarray:
+        return -self.M[:, self.part.kno]
 
     @cached_property
     def A(self) -> np.ndarray:
@@ -269,8 +282,7 @@ class PartitionedSystem:
                     joints: np.ndarray, legs: tuple[str, ...],
                     comp: Composite | None = None) -> PartitionedSystem:
         """Partition ``M`` (6l, n_z) by ``part`` (``A_k = M[:, set_k]``, ``B_k = -M[:, set_k]``)."""
-        return cls(part=part, M=M, A1=M[:, part.act], A2=M[:, part.unk], B1=-M[:, part.des],
-                   B2=-M[:, part.kno], T_b=T_b, joints=joints, legs=legs, comp=comp)
+        return cls(part=part, M=M, T_b=T_b, joints=joints, legs=legs, comp=comp)
 
     @classmethod
     def build(cls, model: KinematicsModel, part: PhasePartition, qj: np.ndarray,

@@ -386,11 +386,11 @@ class GeneratedStep:
             stats = out[0]
             if stats[6, 0] != 1.0:
                 return None
-        st = stats[:, 0]
+        f, lam, margin, ns, _, _, _, pivot = stats[:, 0].tolist()
         # a NaN Lambda_to / margin is expected without a support polygon
-        finite = np.isfinite(st[[0, 3, 7]]).all() and (len(self.legs) < 3
-                                                      or np.isfinite(st[1:3]).all())
-        if not finite or st[7] < RANK_TOL:
+        finite = (math.isfinite(f) and math.isfinite(ns) and math.isfinite(pivot)
+                  and (len(self.legs) < 3 or (math.isfinite(lam) and math.isfinite(margin))))
+        if not finite or pivot < RANK_TOL:
             return None
         return out
 

@@ -37,6 +37,7 @@ from hybrid_qp.control.null_space import NullSpaceStep, null_space_step
 from hybrid_qp.control.objective import ObjectiveValue, evaluate_objective
 from hybrid_qp.engine import make_engine
 from hybrid_qp.engine.generated import GeneratedEngine
+from hybrid_qp.partition import PhasePartition
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = ["PinvController", "pinv", "free_vector", "ILL_CONDITIONED"]
@@ -160,20 +161,13 @@ class PinvController:
             else:
                 x_act = X[:n_a]
             Xc = np.concatenate([x_act, x_unk_now])
-            if not np.all(np.isfinite(Xc)):
+            if not np.isfinite(Xc).all():
                 status, fallback = "failed:nan_in_solution", "stop"
             elif cond > ILL_CONDITIONED and self.cfg.damping == 0.0:
                 status = "solved:ill_conditioned"
         except np.linalg.LinAlgError as exc:
             status, fallback = f"failed:{exc}", "stop"
-        if fallback == "stop":
-            Xc = np.zeros(n_a + part.n_u)
-            Y_cmd = np.zeros_like(Y_cmd)
-            self._prev_unk.pop(key, None)
-        else:
-            self._prev_unk[key] = Xc[n_a:].copy()
-        self._last_key = key
-        Y_cmd = np.where(np.isfinite(Y_cmd), Y_cmd, 0.0)
+        Xc, Y_cmd = self._keep(key, part, Xc if fallback != "stop" else None, Y_cmd)
         z, qj_dot = assemble_command(self.model, problem, Xc, Y_cmd)
         res = sys.residual(Xc, Y_cmd)
         return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot,
@@ -181,6 +175,20 @@ class PinvController:
                           solver="pinv", fallback=fallback,
                           solve_time=time.perf_counter() - t0, eq_residual=res, extras=extras)
 
+
+    def _keep(self, key: tuple[str, str], part: PhasePartition, Xc: np.ndarray | None,
+              Y_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(X, Y_cmd)`` of the command: zero for the ``stop`` fallback (``Xc`` None; the
+        unknown estimate of (19)-(20) is then forgotten), else ``Xc`` with its ``X_unk`` kept
+        for the next step; non-finite commanded rates zeroed."""
+        if Xc is None:
+            Xc = np.zeros(part.n_a + part.n_u)
+            Y_cmd = np.zeros_like(Y_cmd)
+            self._prev_unk.pop(key, None)
+        else:
+            self._prev_unk[key] = Xc[part.n_a:].copy()
+        self._last_key = key
+        return Xc, np.where(np.isfinite(Y_cmd), Y_cmd, 0.0)
 
     # ------------------------------------------------------------------ generated step
     def _pinv_function(self, step: GeneratedStep, sym: StepSymbolics,
@@ -220,37 +228,29 @@ class PinvController:
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         prev = self._prev_unk.get(key) if self._last_key == key else None
         use_prev = (self.cfg.unknown_estimate == "previous" and prev is not None
-                    and prev.shape == (part.n_u,) and bool(np.all(np.isfinite(prev))))
+                    and prev.shape == (part.n_u,) and bool(np.isfinite(prev).all()))
         out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]),
                 prev if use_prev else np.zeros(part.n_u))
         if out is None:  # before the fault hook: the reference path calls it once
             return None
         stats, X, X_prev, res, T_b = out
-        st = stats[:, 0]
+        st = stats[:, 0].tolist()
         fault = self.fault() if self.fault is not None else None
         extras: dict[str, float] = {}
         if fault is not None and fault != "nan":
             status, fallback = f"failed:injected:{fault}", "stop"
             Xc = np.zeros(n_a + part.n_u)
         else:
-            extras = {"pivot_ratio": float(st[7]), "objective": float(st[0]),
-                      "margin": float(st[2]), "Lambda_to": float(st[1]),
-                      "null_space_norm": float(st[3]), "null_space_tip_norm": float(st[5]),
-                      "tip_rate": float(st[4])}
+            extras = {"pivot_ratio": st[7], "objective": st[0], "margin": st[2],
+                      "Lambda_to": st[1], "null_space_norm": st[3],
+                      "null_space_tip_norm": st[5], "tip_rate": st[4]}
             Xc = (X_prev if use_prev else X)[:, 0].copy()
             status, fallback = "solved", ""
             if fault == "nan":
                 Xc[:] = np.nan
-            if not np.all(np.isfinite(Xc)):
+            if not np.isfinite(Xc).all():
                 status, fallback = "failed:nan_in_solution", "stop"
-        if fallback == "stop":
-            Xc = np.zeros(n_a + part.n_u)
-            Y_cmd = np.zeros_like(Y_cmd)
-            self._prev_unk.pop(key, None)
-        else:
-            self._prev_unk[key] = Xc[n_a:].copy()
-        self._last_key = key
-        Y_cmd = np.where(np.isfinite(Y_cmd), Y_cmd, 0.0)
+        Xc, Y_cmd = self._keep(key, part, Xc if fallback != "stop" else None, Y_cmd)
         z, qj_dot = g.command(Xc, Y_cmd)
         if fallback:
             res_v = sys.residual(Xc, Y_cmd)

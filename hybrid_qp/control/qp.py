@@ -375,10 +375,9 @@ class QPController:
                                  b=b[:, 0].copy(), G=C[n_eq:].copy() if ineq else None,
                                  h=h[:, 0].copy() if ineq else None, lb=lb[:, 0].copy(),
                                  ub=ub[:, 0].copy())
-        st = stats[:, 0]
-        extras = {"objective": float(st[0]), "margin": float(st[2]),
-                  "Lambda_to": float(st[1]), "null_space_norm": float(st[3]),
-                  "null_space_tip_norm": float(st[5]), "tip_rate": float(st[4])}
+        st = stats[:, 0].tolist()
+        extras = {"objective": st[0], "margin": st[2], "Lambda_to": st[1],
+                  "null_space_norm": st[3], "null_space_tip_norm": st[5], "tip_rate": st[4]}
         return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A.copy(), T_b.copy(), extras,
                            g.command, time.perf_counter() - t0)
 

@@ -136,6 +136,7 @@ class Buffered:
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for buf, a in zip(self._in, args):
-            buf[:] = np.ravel(a, order="F")
+            # the array method, not np.ravel: a ~1 us dispatch per input on the hot path
+            buf[:] = a.ravel(order="F") if type(a) is np.ndarray else np.ravel(a, order="F")
         self._eval()
         return self._views
