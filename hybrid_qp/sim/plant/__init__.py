@@ -19,7 +19,14 @@ One concept per module, upstream first:
 
 from hybrid_qp.sim.plant.options import PlantOptions
 from hybrid_qp.sim.plant.plant import Plant
-from hybrid_qp.sim.plant.state import MODES, ContactNormals, Measurement, PlantState, PlantStep
+from hybrid_qp.sim.plant.state import (
+    MODES,
+    ContactNormals,
+    Measurement,
+    PhysicsSample,
+    PlantState,
+    PlantStep,
+)
 from hybrid_qp.sim.plant.support import support_margin
 from hybrid_qp.tolerances import LIMIT_TOL
 
@@ -28,6 +35,7 @@ __all__ = [
     "MODES",
     "ContactNormals",
     "Measurement",
+    "PhysicsSample",
     "Plant",
     "PlantOptions",
     "PlantState",

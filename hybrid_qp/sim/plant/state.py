@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["MODES", "ContactNormals", "Measurement", "PlantState", "PlantStep", "copy_pose"]
+__all__ = ["MODES", "ContactNormals", "Measurement", "PhysicsSample", "PlantState", "PlantStep",
+           "copy_pose"]
 
 MODES: tuple[str, ...] = ("rolling", "walking")
 
@@ -121,6 +122,25 @@ class PlantState:
 
 
 @dataclass(frozen=True)
+class PhysicsSample:
+    """What only a physics plant measures over one step (:mod:`hybrid_qp.sim.mujoco`).
+
+    Attributes:
+        torque: (n_joints,) actuator torque [N m] (force [N] for prismatic joints) averaged
+            over the step's physics substeps (NaN for a joint without an actuator: locked).
+        slip: (n_legs,) tangential speed [m/s] of the leg's contact point (the wheel disc or
+            foot point at the normal-force-weighted centre of its terrain contacts) at the
+            end of the step; NaN for a leg without contact.
+        normal_force: (n_legs,) total terrain normal force on the leg end [N] at the end of
+            the step (0 without contact).
+    """
+
+    torque: np.ndarray
+    slip: np.ndarray
+    normal_force: np.ndarray
+
+
+@dataclass(frozen=True)
 class PlantStep:
     """The result of one :meth:`Plant.step`.
 
@@ -144,6 +164,7 @@ class PlantStep:
         touched_down: Names of the legs not in the commanded stance that the step would
             have pushed into the terrain (walking): they touched down and are in the new
             state's stance (:meth:`Plant.step`).
+        physics: A physics plant's per-step measurements (None for the kinematic plant).
     """
 
     state: PlantState
@@ -159,6 +180,7 @@ class PlantStep:
     lifted: tuple[str, ...]
     max_gap: float
     touched_down: tuple[str, ...] = ()
+    physics: PhysicsSample | None = None
 
 
 @dataclass(frozen=True)
