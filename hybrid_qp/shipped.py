@@ -3,7 +3,8 @@
 Shipped data, each file named by its stem (``short_bump``, ``paper_pinv``, ``bench_short``):
 
 * formulation files: ``formulations/*.toml``;
-* scenarios: ``benchmarks/scenarios/*.toml`` and ``benchmarks/scenarios/faults/*.toml``
+* scenarios: ``benchmarks/scenarios/*.toml``, ``benchmarks/scenarios/faults/*.toml`` and
+  ``benchmarks/scenarios/mujoco/*.toml`` (the MuJoCo twins)
   (every file under ``benchmarks/scenarios/`` ships, so a file that a scenario names by a
   relative path ships beside it);
 * bench files: ``benchmarks/bench_*.toml`` (their relative paths, e.g.
@@ -60,7 +61,8 @@ BENCHMARKS_DIR = (PACKAGE_DIR / "_shipped" / "benchmarks").resolve()
 """Shipped bench files, :data:`BENCH_PATTERN` (``benchmarks/`` of the checkout)."""
 SCENARIOS_DIR = BENCHMARKS_DIR / "scenarios"
 """Shipped scenarios (``benchmarks/scenarios/`` of the checkout)."""
-SCENARIO_DIRS: tuple[Path, ...] = (SCENARIOS_DIR, SCENARIOS_DIR / "faults")
+SCENARIO_DIRS: tuple[Path, ...] = (SCENARIOS_DIR, SCENARIOS_DIR / "faults",
+                                   SCENARIOS_DIR / "mujoco")
 """Where a scenario name is looked up, first match wins."""
 ROBOTS_DIR = PACKAGE_DIR / "robot" / "robots"
 """Shipped robot descriptions (``<name>.toml``) and partitions (``<name>*.partitions.toml``)."""

@@ -113,6 +113,15 @@ COLUMNS: tuple[Column, ...] = (
     Column("terrain_z:{leg}", "terrain_z", "float", "m",
            "true terrain height under the leg end (wheel: under its disc's lowest point)",
            ".6f", per="leg"),
+    Column("slip:{leg}", "slip", "float", "m/s",
+           "physics plant: tangential speed of the leg's terrain contact (NaN: no contact, "
+           "or the kinematic plant)", ".6f", per="leg"),
+    Column("normal_force:{leg}", "normal_force", "float", "N",
+           "physics plant: terrain normal force on the leg end (NaN: the kinematic plant)",
+           ".4f", per="leg"),
+    Column("torque:{joint}", "torque", "float", "N m or N",
+           "physics plant: actuator torque, mean over the step's substeps (NaN: no actuator, "
+           "or the kinematic plant)", ".5f", per="joint"),
 )
 
 @dataclass(frozen=True)
@@ -190,6 +199,10 @@ class StepRecord:
     rate_saturated: str = field(default="", kw_only=True)  # joint names, space-separated
     null_space_norm: float = field(default=float("nan"), kw_only=True)
     null_space_tip_norm: float = field(default=float("nan"), kw_only=True)
+    # a physics plant's measurements (None: not measured, written NaN)
+    slip: Sequence[float] | None = field(default=None, kw_only=True)          # (L,) [m/s]
+    normal_force: Sequence[float] | None = field(default=None, kw_only=True)  # (L,) [N]
+    torque: Sequence[float] | None = field(default=None, kw_only=True)        # (n,) [N m]
 
 
 def describe_columns() -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import time
 from collections.abc import Callable
@@ -63,7 +64,8 @@ def _cell(c: Column, i: int | None, precise: bool) -> Callable[[StepRecord], str
     if c.per:
         if c.index is None:
             def get(r: StepRecord) -> Any:
-                return getattr(r, c.field)[i]
+                v = getattr(r, c.field)
+                return math.nan if v is None else v[i]  # None: not measured
         else:
             def get(r: StepRecord) -> Any:
                 return getattr(r, c.field)[i][c.index]

@@ -23,6 +23,14 @@ stance: a stance foot the rigid robot has lifted does not count. A swing foot th
 blocked at the terrain (``PlantStep.touched_down``) is in the next state's stance; the gait
 is told (``touching``) and ends the swing there.
 
+Fewer than three carrying contacts (possible with a physics plant only: the robot rocks on
+a diagonal, or is tipping) leave no support polygon of carrying contacts: the margins are
+then taken on the contacts of the legs in stance (the polygon it rocks back onto, or tips
+over: as it tips, ``up`` leaves that polygon and the margin falls below the stop); with fewer
+than three of those, the row's margins are NaN and the run ends ``tip_over``,
+``run.json["support_lost"]`` naming the step and the stance legs. The logged ``contact``
+flags stay the carrying ones (metrics: ``rocking_steps``).
+
 Path time. In rolling the reference runs along the path at its own speed (``t_path``
 advances with the clock); in walking the robot sets its own pace, so ``t_path`` is its
 progress (:meth:`CirclePath.progress_time` of the body), and the rolling that follows
@@ -33,9 +41,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -51,15 +59,29 @@ from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
-from hybrid_qp.sim.plant import Plant, PlantOptions, PlantState
+from hybrid_qp.sim.mujoco.options import MujocoOptions
+from hybrid_qp.sim.plant import PhysicsSample, Plant, PlantOptions, PlantState
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
-__all__ = ["RunSummary", "Simulation", "body_jump", "run", "resolve_partitions"]
+if TYPE_CHECKING:
+    from hybrid_qp.sim.mujoco.plant import MujocoPlant
+
+__all__ = ["RunSummary", "Simulation", "body_jump", "path_extent", "run", "resolve_partitions"]
 
 TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
+EXTENT_MARGIN = 1.5     # [m] the MuJoCo height field reaches this far beyond the path circle
+
+
+def path_extent(path: Any, margin: float = EXTENT_MARGIN) -> tuple[float, float, float, float]:
+    """``(x_min, x_max, y_min, y_max)`` [m]: the square around the path's circle, widened by
+    ``margin`` (the robot's half length and track width with room to stray): where the
+    MuJoCo plant's terrain height field is sampled."""
+    cx, cy = path.center
+    r = path.radius + margin
+    return (cx - r, cx + r, cy - r, cy + r)
 
 
 def resolve_partitions(spec: str, robot: str, model: KinematicsModel) -> Partitions:
@@ -140,10 +162,19 @@ class Simulation:
         self.fault_rng = np.random.default_rng(scenario.faults.seed + 7)
         self.controller = inject_solver_faults(self.controller, scenario.faults, self.fault_rng)
         f = scenario.faults
-        self.plant = Plant(self.model, scenario.terrain.true, PlantOptions(
+        faults = PlantOptions(
             wheel_slip=f.wheel_slip, wheel_slip_noise=f.wheel_slip_noise,
             stuck_joint=f.stuck_joint, stuck_start=f.stuck_start, stuck_end=f.stuck_end,
-            imu_noise=f.imu_noise, slip_seed=f.seed, imu_seed=f.seed + 1))
+            imu_noise=f.imu_noise, slip_seed=f.seed, imu_seed=f.seed + 1)
+        self.plant: Plant | MujocoPlant
+        if scenario.plant.kind == "mujoco":
+            from hybrid_qp.sim.mujoco.plant import MujocoPlant  # needs mujoco only here
+
+            opts = replace(scenario.plant.mujoco or MujocoOptions(),
+                           extent=path_extent(scenario.path))
+            self.plant = MujocoPlant(self.model, scenario.terrain.true, opts, faults)
+        else:
+            self.plant = Plant(self.model, scenario.terrain.true, faults)
         m = self.model
         self.legs = [li.limb.name for li in m.legs]
         self.nominal_B = {li.limb.name: m.T_B_E(m.limbs.index(li), m.q0).translation.copy()
@@ -182,6 +213,7 @@ class Simulation:
                               start_angle=sc.path.start_angle, track_width=self.track_width),
                     gait_order=list(sc.gait.order), gait_cycle=sc.gait.cycle,
                     terrain=sc.terrain_spec, faults=sc.faults.as_dict(),
+                    plant=sc.plant.as_dict(),
                     solver=self.formulation.solver_label,
                     **extra)
 
@@ -229,6 +261,7 @@ class Simulation:
         wall0 = time.perf_counter()
         status = "completed"
         jump_stop: dict[str, float | int] = {}
+        support_lost: dict[str, Any] = {}
         thr = sc.validity
         k = 0
         bar = ProgressBar(n_steps, progress, f"{sc.name}/{self.formulation.name}")
@@ -287,10 +320,18 @@ class Simulation:
                     # view), on the contacts that carry it in the plant's own contact solve
                     carrying = tuple(bool(s) for s in state.support)
                     contact = [i for i, s in enumerate(carrying) if s]
-                    P, c = self._contact_points_B(state, contact)
-                    up = up_in_body(state.T_world_B.rotation)
-                    tip = tip_over(P, c, up)
-                    fa = force_angle(P, c, up, m.total_mass)
+                    if len(contact) < 3:  # rocking (a physics plant only): stance polygon
+                        contact = [i for i, s in enumerate(state.stance) if s]
+                    if len(contact) >= 3:
+                        P, c = self._contact_points_B(state, contact)
+                        up = up_in_body(state.T_world_B.rotation)
+                        tip = tip_over(P, c, up)
+                        margin, Lambda_to = tip.margin, tip.Lambda_to
+                        fa_margin = force_angle(P, c, up, m.total_mass).margin
+                    else:  # on a line or a point (a physics plant only): no support polygon
+                        margin = Lambda_to = fa_margin = float("nan")
+                        support_lost = {"row": k, "t": t + sc.dt,
+                                        "carrying": [self.legs[i] for i in contact]}
                     new_poses = leg_end_poses(m, state.qj, state.T_world_B)
                     phase = (-1 if mode == "rolling" else
                              self.legs.index(gphase.swing) if gphase and gphase.swing
@@ -300,8 +341,8 @@ class Simulation:
                         base=state.T_world_B.translation,
                         rpy=pin.rpy.matrixToRpy(state.T_world_B.rotation), q=state.qj,
                         contact=carrying, end=[pz.translation for pz in new_poses],
-                        des=[des[lg] for lg in self.legs], margin=tip.margin,
-                        Lambda_to=tip.Lambda_to, force_angle=fa.margin, status=result.status,
+                        des=[des[lg] for lg in self.legs], margin=margin,
+                        Lambda_to=Lambda_to, force_angle=fa_margin, status=result.status,
                         solver=result.solver, fallback=result.fallback or "",
                         step_time=t_ctrl, solve_time=result.solve_time,
                         eq_residual=result.eq_residual, contact_residual=ps.contact_residual,
@@ -316,14 +357,15 @@ class Simulation:
                         null_space_norm=float(result.extras.get("null_space_norm", np.nan)),
                         null_space_tip_norm=float(result.extras.get("null_space_tip_norm",
                                                                     np.nan)),
-                        clearance=clear.clearance, terrain_z=clear.terrain_z))
-                    bar.update(k, f"{mode} margin {tip.margin:+.2f}")
+                        clearance=clear.clearance, terrain_z=clear.terrain_z,
+                        **_physics(ps.physics)))
+                    bar.update(k, f"{mode} margin {margin:+.2f}")
                     if jump_m > thr.discontinuity_m or jump_rad > thr.discontinuity_rad:
                         status = "failed:discontinuity"
                         jump_stop = {"row": k, "t": t + sc.dt, "jump_m": jump_m,
                                      "jump_rad": jump_rad}
                         break
-                    if tip.margin < TIP_OVER_STOP:
+                    if support_lost or margin < TIP_OVER_STOP:
                         status = "tip_over"
                         break
         except BaseException as exc:
@@ -338,7 +380,8 @@ class Simulation:
             finished=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             steps=k + 1, wall_time=wall, duration=T,
             mode_switches=[[float(a), b] for a, b in self.switcher.switches],
-            **({"discontinuity": jump_stop} if jump_stop else {})))
+            **({"discontinuity": jump_stop} if jump_stop else {}),
+            **({"support_lost": support_lost} if support_lost else {})))
         return RunSummary(out, status, k + 1, wall)
 
     def _contact_points_B(self, state: PlantState, legs: list[int]
@@ -370,6 +413,14 @@ class Simulation:
             hs.append(sc.terrain.planned.height(pts[:, 0], pts[:, 1]))
         h = np.concatenate(hs)
         return bool(np.max(h) - np.min(h) > sc.switching.lookahead_threshold)
+
+
+def _physics(sample: PhysicsSample | None) -> dict[str, Any]:
+    """The StepRecord fields of a physics plant's step sample (none for the kinematic plant:
+    its columns are written NaN)."""
+    if sample is None:
+        return {}
+    return {"slip": sample.slip, "normal_force": sample.normal_force, "torque": sample.torque}
 
 
 def run(scenario: str | Path | Scenario, formulation: str | Path | FormulationConfig,

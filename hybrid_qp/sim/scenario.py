@@ -43,6 +43,12 @@ value and the range)::
                  discontinuity_m (0, 10] m, discontinuity_deg (0, 180] deg,
                  degraded_fallback_fraction [0, 1], rate_violations, limit_violations,
                  tip_over_events [0, 1e7] steps / events
+    [plant]      kind = "kinematic" (default: hybrid_qp.sim.plant) | "mujoco"
+                 (hybrid_qp.sim.mujoco); with "mujoco" any option of MujocoOptions but
+                 extent: substep, kp, kv, wheel_kv, lock_kp, lock_kv, passive_stiffness,
+                 passive_damping, torque_limit, armature, friction, solref, solimp,
+                 settle_time, force_threshold, hfield_resolution, wheel_half_width,
+                 foot_radius (ranges: hybrid_qp/sim/mujoco/options.py)
 
 The robot is loaded with the scenario, so an unknown robot, a gait order naming a leg it
 does not have or an unknown stuck joint is reported against this file.
@@ -70,6 +76,7 @@ from hybrid_qp.exceptions import ConfigError, ScenarioError
 from hybrid_qp.robot.description import RobotDescription, load_description, read_gait_order
 from hybrid_qp.shipped import SCENARIO_DIRS, SCENARIOS_DIR, shipped_names
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
+from hybrid_qp.sim.mujoco.options import PlantConfig, plant_from_table
 from hybrid_qp.sim.path import CirclePath, path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 from hybrid_qp.validity import ValidityThresholds
@@ -130,6 +137,7 @@ class Scenario:
     max_heading_error: float = 0.1
     source: str = "<dict>"
     validity: ValidityThresholds = field(default_factory=ValidityThresholds)
+    plant: PlantConfig = field(default_factory=PlantConfig)
 
 
 def planned_steps(duration: float, dt: float, source: str | Path, field: str) -> int:
@@ -246,12 +254,18 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     r.check_unknown(["k_lat", "body_height", "max_heading_error"])
     faults = _faults(f.table("faults", {}), desc)
     validity = _validity(f.table("validity", {}))
+    plant = plant_from_table(f.table("plant", {}))
+    if plant.kind == "mujoco" and (faults.wheel_slip > 0.0 or faults.wheel_slip_noise > 0.0):
+        raise ScenarioError("the MuJoCo plant's wheels slip by physics: the wheel-slip fault "
+                            "applies to the kinematic plant only", source,
+                            "faults.wheel_slip", faults.wheel_slip)
     f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
-                     "gait", "switching", "reference", "faults", "validity", "description"])
+                     "gait", "switching", "reference", "faults", "validity", "description",
+                     "plant"])
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
-                    source=str(source), validity=validity)
+                    source=str(source), validity=validity, plant=plant)
 
 
 def _validity(v: Fields) -> ValidityThresholds:

@@ -23,8 +23,9 @@ The defaults (stated once, here):
   0.001)``, elliptic friction cones with ``impratio = 10`` (MuJoCo's advice against creep);
 * ``substep = 0.001`` s physics step (a control step of ``dt`` takes ``ceil(dt / substep)``
   equal substeps), ``settle_time = 1.0`` s of physics before ``t = 0``;
-* a contact carries (``PlantState.support``) when its normal force exceeds
-  ``force_threshold = 1.0`` N;
+* a stance leg carries (``PlantState.support``) when its terrain normal force exceeds
+  ``force_threshold = 1.0`` N or its clearance is within ``carry_gap = 0.001`` m (the
+  kinematic plant's ``carry_tol``);
 * terrain height field sampled every ``hfield_resolution = 0.02`` m (a 20 cm bump spans 10
   samples) over ``extent`` (set by the runner from the path); flat terrain is a plane;
 * wheel discs are cylinders of the description's radius and half-width
@@ -58,6 +59,7 @@ _RANGES: dict[str, tuple[float, float, str]] = {
     "friction": (0.0, 10.0, ""),
     "settle_time": (0.0, 60.0, "s"),
     "force_threshold": (0.0, 1e4, "N"),
+    "carry_gap": (0.0, 0.1, "m"),
     "hfield_resolution": (0.002, 0.5, "m"),
     "wheel_half_width": (0.001, 0.5, "m"),
     "foot_radius": (0.001, 0.5, "m"),
@@ -83,13 +85,13 @@ class MujocoOptions:
     """
 
     substep: float = 0.001
-    kp: float = 3000.0
-    kv: float = 60.0
+    kp: float = 10000.0
+    kv: float = 100.0
     wheel_kv: float = 20.0
-    lock_kp: float = 3000.0
+    lock_kp: float = 5000.0
     lock_kv: float = 30.0
-    passive_stiffness: float = 30.0
-    passive_damping: float = 2.0
+    passive_stiffness: float = 200.0
+    passive_damping: float = 5.0
     torque_limit: float = 300.0
     armature: float = 0.01
     friction: float = 1.0
@@ -97,8 +99,9 @@ class MujocoOptions:
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     settle_time: float = 1.0
     force_threshold: float = 1.0
-    hfield_resolution: float = 0.02
-    wheel_half_width: float = 0.01
+    carry_gap: float = 0.002
+    hfield_resolution: float = 0.01
+    wheel_half_width: float = 0.002
     foot_radius: float = 0.01
     extent: tuple[float, float, float, float] = (-5.0, 5.0, -5.0, 5.0)
 

@@ -25,7 +25,9 @@ Servos (the controller's commands, per joint role and mode):
 State read from MuJoCo (:class:`~hybrid_qp.sim.plant.state.PlantState`): the free joint's
 pose is ``T_world_B``; joint positions ``qj`` (locked joints at ``q0``); ``v_B`` the LOCAL body
 twist ``(R^T v, w)``; ``qj_dot`` the joint velocities; a leg carries (``support``) when the
-terrain's normal force on its disc / foot exceeds ``force_threshold``; ``wheel_contacts`` the
+terrain's normal force on its disc / foot exceeds ``force_threshold`` or its clearance is
+within ``carry_gap`` (the kinematic plant's ``carry_tol``: a rigid robot on four wheels rocks
+on three, the fourth within a fraction of a millimetre); ``wheel_contacts`` the
 force-weighted centre of its contacts (a stance wheel without contact: its disc's lowest
 point, :mod:`~hybrid_qp.sim.plant.clearance`); ``footholds`` (walking stance legs) the
 leg-end pose (a point foot's origin snapped onto the terrain). A swing leg the terrain pushes
@@ -274,8 +276,9 @@ class MujocoPlant:
         qd = np.zeros(self.model.n_joints)
         qd[self._jidx] = d.qvel[self._vadr[self._jidx]]
         clear = leg_clearance(self.model, self.terrain, qj, T)
-        thr = self.options.force_threshold
-        support = tuple(bool(stance[i] and fn[i] > thr) for i in range(self.n_legs))
+        thr, gap = self.options.force_threshold, self.options.carry_gap
+        support = tuple(bool(stance[i] and (fn[i] > thr or clear.clearance[i] <= gap))
+                        for i in range(self.n_legs))
         wc: list[np.ndarray | None] = [None] * self.n_legs
         fh: list[pin.SE3 | None] = [None] * self.n_legs
         for i, li in enumerate(self.model.legs):
