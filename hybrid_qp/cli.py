@@ -31,6 +31,7 @@ def _cmd_summary(a: argparse.Namespace) -> int:
 _LAZY: dict[str, tuple[str, str]] = {
     "equations": ("hybrid_qp.robot.symbolic", "cli_equations"),
     "urdf": ("hybrid_qp.robot.urdf", "cli_urdf"),
+    "mjcf": ("hybrid_qp.sim.mujoco.mjcf", "cli_mjcf"),
     "analyze": ("hybrid_qp.partition", "cli_analyze"),
     "run": ("hybrid_qp.experiment", "cli_run"),
     "bench": ("hybrid_qp.bench", "cli_bench"),
@@ -73,6 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true",
                    help="replace an existing URDF written by hybrid-qp (never another file)")
     cmds["urdf"] = _lazy("urdf")
+
+    s = sub.add_parser("mjcf", help="export a robot description as MuJoCo MJCF (flat ground)")
+    s.add_argument("--robot", default="silo4")
+    s.add_argument("--out", required=True, help="output .xml file")
+    s.add_argument("--force", action="store_true",
+                   help="replace an existing MJCF written by hybrid-qp (never another file)")
+    cmds["mjcf"] = _lazy("mjcf")
 
     s = sub.add_parser("analyze", help="rank / null-space analysis of every mode's partition")
     s.add_argument("--robot", default="silo4")

@@ -69,6 +69,16 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   ``right``, :meth:`~hybrid_qp.rundir.RunData.leg_side`) the largest ``terrain_z`` under a
   carrying leg (None for a side without one).
 
+* **Physics** (a physics plant's columns, :mod:`hybrid_qp.sim.mujoco`; None for the
+  kinematic plant, whose columns are NaN): ``torque_peak_Nm`` the largest ``|torque|`` of
+  any joint at any row (a row's torque is its step's substep mean), ``torque_rms_Nm`` the
+  largest per-joint RMS over the rows, with ``torque_peak_per_joint`` /
+  ``torque_rms_per_joint``; ``slip_max_mps`` / ``slip_median_mps`` the largest and median
+  tangential contact speed of a carrying leg (``contact = 1``) over its rows;
+  ``normal_force_max_N`` / ``normal_force_mean_N`` of the carrying legs' normal forces.
+  ``rocking_steps``: rows with fewer than three carrying legs (a physics robot rocking on a
+  diagonal; always 0 for the kinematic plant).
+
 A metric that cannot be computed (no rows, a column not logged, no path in run.json) is
 None; :func:`write_metrics` stores it as JSON ``null``.
 """
@@ -92,6 +102,7 @@ __all__ = [
     "SLACK_USE_TOL",
     "Cycle",
     "compute_metrics",
+    "physics_metrics",
     "write_metrics",
     "walking_periods",
     "walking_cycles",
@@ -496,6 +507,38 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
 
     # -- validity
     m.update(validity_metrics(run))
+    m.update(physics_metrics(run))
+    return m
+
+
+def physics_metrics(run: RunData) -> dict[str, Any]:
+    """The physics plant's torque, slip and normal-force metrics (module docstring)."""
+    m: dict[str, Any] = {"rocking_steps": int(np.sum(run.contact.sum(axis=1) < 3))
+                         if run.n_steps else None}
+    cols = [f"torque:{j}" for j in run.joint_names]
+    tq = [(j, _column(run, c)) for j, c in zip(run.joint_names, cols)]
+    peak: dict[str, float] = {}
+    rms: dict[str, float] = {}
+    for j, x in tq:
+        f = _finite(x) if x is not None else np.zeros(0)
+        if f.size:
+            peak[j] = float(np.max(np.abs(f)))
+            rms[j] = float(np.sqrt(np.mean(f * f)))
+    m["torque_peak_Nm"] = max(peak.values()) if peak else None
+    m["torque_rms_Nm"] = max(rms.values()) if rms else None
+    m["torque_peak_per_joint"] = peak or None
+    m["torque_rms_per_joint"] = rms or None
+    for name, key in (("slip", "slip"), ("normal_force", "normal_force")):
+        x = _column(run, name)
+        vals = (x[run.contact] if x is not None and x.shape == run.contact.shape
+                else np.zeros(0))
+        vals = vals[np.isfinite(vals)]
+        if key == "slip":
+            m["slip_max_mps"] = float(vals.max()) if vals.size else None
+            m["slip_median_mps"] = float(np.median(vals)) if vals.size else None
+        else:
+            m["normal_force_max_N"] = float(vals.max()) if vals.size else None
+            m["normal_force_mean_N"] = float(vals.mean()) if vals.size else None
     return m
 
 

@@ -196,7 +196,7 @@ def to_mjcf(description: RobotDescription, options: MujocoOptions | None = None,
              f"<mujoco model={quoteattr(description.name)}>",
              '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
              f'  <option timestep="{_n(o.substep)}" integrator="implicitfast" '
-             f'cone="elliptic" impratio="10"/>',
+             f'cone="elliptic" impratio="10" noslip_iterations="{o.noslip_iterations}"/>',
              "  <default>",
              f'    <geom friction="{_n(o.friction)} 0 0" solref="{_v(o.solref)}" '
              f'solimp="{_v(o.solimp)}" rgba="0.6 0.6 0.65 1"/>',

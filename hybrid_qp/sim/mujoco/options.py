@@ -20,7 +20,9 @@ The defaults (stated once, here):
   light wrist links stable at 1 ms);
 * contact: ``friction = 1.0`` (sliding; ``condim = 3``, no torsional or rolling friction),
   ``solref = (0.004, 1.0)`` (time constant [s], damping ratio), ``solimp = (0.95, 0.99,
-  0.001)``, elliptic friction cones with ``impratio = 10`` (MuJoCo's advice against creep);
+  0.001)``, elliptic friction cones with ``impratio = 10`` and ``noslip_iterations = 10``
+  (MuJoCo's no-slip post-solve: without it the soft contacts let loaded stance feet creep a
+  few mm/s under the legs' internal forces);
 * ``substep = 0.001`` s physics step (a control step of ``dt`` takes ``ceil(dt / substep)``
   equal substeps), ``settle_time = 1.0`` s of physics before ``t = 0``;
 * a stance leg carries (``PlantState.support``) when its terrain normal force exceeds
@@ -99,6 +101,7 @@ class MujocoOptions:
     solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     settle_time: float = 1.0
     force_threshold: float = 1.0
+    noslip_iterations: int = 10
     carry_gap: float = 0.002
     hfield_resolution: float = 0.01
     wheel_half_width: float = 0.002
@@ -120,6 +123,8 @@ def _check(fl: Fields) -> dict[str, Any]:
     for name, (lo, hi, unit) in _RANGES.items():
         if fl.has(name):
             out[name] = fl.float(name, min=lo, max=hi, strict_min=name in _STRICT, unit=unit)
+    if fl.has("noslip_iterations"):
+        out["noslip_iterations"] = fl.int("noslip_iterations", min=0, max=1000)
     if fl.has("solref"):
         tc, ratio = fl.vector("solref", length=2, min=0.0)
         if tc <= 0.0 or ratio <= 0.0:
@@ -171,7 +176,7 @@ def plant_from_table(fl: Fields) -> PlantConfig:
         ScenarioError (``fl.error``): naming ``plant.<field>`` and the value.
     """
     kind = fl.str("kind", "kinematic", choices=PLANT_KINDS)
-    keys = [*_RANGES, "solref", "solimp"]
+    keys = [*_RANGES, "solref", "solimp", "noslip_iterations"]
     if kind == "kinematic":
         for key in fl.data:
             if key in keys:
