@@ -23,6 +23,9 @@ hybrid-qp plots benchmarks/results/offtrack/runs/paper_circle_offtrack-paper_pin
 python benchmarks/tip_ablation.py --bench tip --results-md benchmarks/RESULTS.md --force
 python benchmarks/tip_ablation.py --bench tip_circle --results-md benchmarks/RESULTS.md --force
 python benchmarks/engine_table.py --results-md benchmarks/RESULTS.md
+rm -rf benchmarks/results/mujoco
+hybrid-qp bench benchmarks/bench_mujoco.toml --no-progress
+python benchmarks/mujoco_table.py --results-md benchmarks/RESULTS.md
 # Not run here (about 2 h on 2 cores): the tip-over ablation on five seed terrains,
 #   hybrid-qp bench benchmarks/bench_tip_seeds.toml --no-progress
 #   python benchmarks/tip_ablation.py --bench tip_seeds --results-md benchmarks/RESULTS.md --force

@@ -18,16 +18,16 @@ import pinocchio as pin
 import pytest
 
 from hybrid_qp.exceptions import ConfigError, ScenarioError
-from hybrid_qp.robot.description import load_description
+from hybrid_qp.robot.description import load_description, shipped_robots
 from hybrid_qp.robot.model import KinematicsModel
-from hybrid_qp.shipped import ROBOTS_DIR, SCENARIOS_DIR
+from hybrid_qp.shipped import SCENARIOS_DIR
 from hybrid_qp.sim.mujoco.mjcf import compile_model, to_mjcf, write_mjcf
 from hybrid_qp.sim.mujoco.options import MujocoOptions
 from hybrid_qp.sim.mujoco.plant import MujocoPlant
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 from hybrid_qp.sim.terrain import FlatTerrain
 
-ROBOTS = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml") if "." not in p.stem)
+ROBOTS = shipped_robots()
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -222,3 +222,27 @@ def test_short_bump_completes_in_mujoco(formulation, tmp_path):
     assert m["mode_switches"] >= 1 and m["time_walking_s"] > 5.0
     assert m["torque_peak_Nm"] is not None and m["slip_max_mps"] is not None
     assert m["normal_force_mean_N"] > 0.0
+
+
+def test_the_package_imports_and_runs_kinematic_scenarios_without_mujoco(tmp_path):
+    """``mujoco`` is imported by the MuJoCo modules only when a model is compiled."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['mujoco'] = None\n"
+            "import hybrid_qp.cli, hybrid_qp.sim.runner, hybrid_qp.sim.mujoco.plant\n"
+            "from hybrid_qp.sim.runner import run\n"
+            f"s = run('short_bump', 'paper_pinv', {str(tmp_path / 'k')!r}, duration=0.05,"
+            " progress=False)\n"
+            "assert s.status.startswith('completed'), s.status\n"
+            "from hybrid_qp.sim.scenario import load_scenario\n"
+            "from hybrid_qp.sim.runner import Simulation\n"
+            "from hybrid_qp.control import load_formulation\n"
+            "try:\n"
+            "    Simulation(load_scenario('mujoco_short_bump'), load_formulation('paper_pinv'))\n"
+            "except ImportError as exc:\n"
+            "    print('needs mujoco:', exc)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "needs mujoco" in out.stdout

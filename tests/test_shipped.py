@@ -22,6 +22,7 @@ from hybrid_qp.sim.scenario import scenario_path
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "benchmarks" / "scenarios"
+SCENARIO_DIRS = (SCENARIOS, SCENARIOS / "faults", SCENARIOS / "mujoco")
 
 
 def _stems(*dirs: Path, pattern: str = "*.toml") -> list[str]:
@@ -41,13 +42,13 @@ def test_directories_are_the_checkout_folders():
     assert shipped.PACKAGE_DIR == REPO / "hybrid_qp"
     assert shipped.FORMULATIONS_DIR == REPO / "formulations"
     assert shipped.BENCHMARKS_DIR == REPO / "benchmarks"
-    assert shipped.SCENARIO_DIRS == (SCENARIOS, SCENARIOS / "faults")
+    assert shipped.SCENARIO_DIRS == SCENARIO_DIRS
     assert shipped.ROBOTS_DIR == REPO / "hybrid_qp" / "robot" / "robots"
 
 
-@pytest.mark.parametrize("name", _stems(SCENARIOS, SCENARIOS / "faults"))
+@pytest.mark.parametrize("name", _stems(*SCENARIO_DIRS))
 def test_every_scenario_resolves_to_the_checkout_file(name):
-    first = next(d for d in (SCENARIOS, SCENARIOS / "faults") if (d / f"{name}.toml").exists())
+    first = next(d for d in SCENARIO_DIRS if (d / f"{name}.toml").exists())
     assert scenario_path(name) == first / f"{name}.toml"
 
 
@@ -69,7 +70,7 @@ def test_robots_are_the_checkout_descriptions():
 
 
 @pytest.mark.parametrize("resolve, error, names", [
-    (scenario_path, ScenarioError, _stems(SCENARIOS, SCENARIOS / "faults")),
+    (scenario_path, ScenarioError, _stems(*SCENARIO_DIRS)),
     (formulation_path, FormulationError, _stems(REPO / "formulations")),
     (bench_path, ScenarioError, _stems(REPO / "benchmarks", pattern="bench_*.toml")),
     (robot_path, DescriptionError, ["rover", "silo4"]),

@@ -107,6 +107,9 @@ COLUMNS: tuple[Column, ...] = (
     Column("null_space_tip_norm", "null_space_tip_norm", "float", "-",
            "|X_to|, the tip-over part of the null-space step (margin_rate; NaN: not separate)",
            ".3e"),
+    Column("torque:{joint}", "torque", "float", "N m or N",
+           "physics plant: actuator torque, mean over the step's substeps (NaN: no actuator, "
+           "or the kinematic plant)", ".5f", per="joint"),
     Column("clearance:{leg}", "clearance", "float", "m",
            "leg end (wheel: its disc's lowest point) above the true terrain; < 0 penetrates",
            ".6f", per="leg"),
@@ -119,9 +122,6 @@ COLUMNS: tuple[Column, ...] = (
     Column("normal_force:{leg}", "normal_force", "float", "N",
            "physics plant: terrain normal force on the leg end (NaN: the kinematic plant)",
            ".4f", per="leg"),
-    Column("torque:{joint}", "torque", "float", "N m or N",
-           "physics plant: actuator torque, mean over the step's substeps (NaN: no actuator, "
-           "or the kinematic plant)", ".5f", per="joint"),
 )
 
 @dataclass(frozen=True)
