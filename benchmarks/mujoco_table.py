@@ -19,14 +19,16 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_table import RESULTS, read_metrics  # noqa: E402
+from paper_table import RESULTS, _number  # noqa: E402
 from step_time import splice  # noqa: E402
 
 SCENARIOS = (("short_bump", "mujoco_short_bump"), ("paper_circle", "mujoco_paper_circle"))
@@ -46,12 +48,27 @@ def _i(x: object) -> str:
     return str(int(x)) if isinstance(x, (int, float)) and not isinstance(x, bool) else "-"
 
 
+def read_metrics(scenario: str) -> dict[str, dict]:
+    """``{formulation: metrics}`` of the bench's rows for ``scenario`` (the flat columns
+    only: the per-leg / per-joint dotted columns are not tabled)."""
+    out: dict[str, dict] = {}
+    path = RESULTS / "mujoco" / "results.csv"
+    if not path.exists():
+        return out
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            if row["scenario"] == scenario and row.get("repeat", "1") == "1":
+                out[row["formulation"]] = {k: _number(v) for k, v in row.items()
+                                           if "." not in k}
+    return out
+
+
 def rows() -> list[tuple[str, str, str, dict]]:
     """``(scenario, plant, formulation, metrics)`` of every run of the bench."""
     out = []
     for kin, mj in SCENARIOS:
         for plant, name in (("kinematic", kin), ("MuJoCo", mj)):
-            ms = read_metrics("mujoco", name)
+            ms = read_metrics(name)
             for f in FORMULATIONS:
                 if f in ms:
                     out.append((kin, plant, f, ms[f]))
@@ -100,8 +117,56 @@ def _path_error(run) -> np.ndarray:
         r = leg_circle_radius(run, leg)
         e = np.abs(np.hypot(*(run.end[:, i, :2] - c).T) - r)
         err[:, i] = np.where(run.contact[:, i], e, np.nan)
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # a row without a leg in contact is NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmax(err, axis=1)
+
+
+def _run_dir(m: dict) -> Path:
+    d = Path(str(m.get("run_dir") or ""))
+    return d if d.is_absolute() else RESULTS / "mujoco" / d
+
+
+def stops(runs: list[tuple[str, str, str, dict]]) -> str:
+    """What each MuJoCo run that did not complete was doing when it stopped, beside its
+    kinematic twin over the same window: the phase (the swing leg or the all-feet-down
+    shift), the legs' normal forces at the last row, and the largest vertical body speed
+    and joint-rate ratio (``rate_worst``) in the 0.5 s before the stop."""
+    from hybrid_qp.rundir import load_run
+
+    lines = []
+    for sc, plant, f, m in runs:
+        if plant != "MuJoCo" or m.get("status") == "completed":
+            continue
+        twin = next((mm for s, p, ff, mm in runs if s == sc and ff == f and p == "kinematic"),
+                    None)
+        d = _run_dir(m)
+        if not (d / "timeseries.csv").exists() or twin is None:
+            continue
+        run, kin = load_run(d), load_run(_run_dir(twin))
+        t_end = float(run.t[-1])
+        ph = int(run.phase[-1])
+        phase = ("rolling" if ph < 0 else "all feet down (shift)" if ph >= len(run.legs)
+                 else f"swing of {run.legs[ph]}")
+        fn = run.extra.get("normal_force")
+        forces = ", ".join(f"{lg} {fn[-1, i]:.0f} N" for i, lg in enumerate(run.legs)) \
+            if fn is not None else "-"
+
+        def window(r, t_end: float = t_end) -> tuple[float, float]:
+            k = np.flatnonzero((r.t > t_end - 0.5) & (r.t <= t_end))
+            vz = np.abs(np.diff(r.base[:, 2]) / r.dt)
+            rw = r.extra.get("rate_worst")
+            return (float(np.max(vz[k[k > 0] - 1])) if k.size > 1 else math.nan,
+                    float(np.max(rw[k])) if rw is not None and k.size else math.nan)
+
+        vz_m, rw_m = window(run)
+        vz_k, rw_k = window(kin)
+        lines.append(f"- {sc} / {f} on MuJoCo: {m.get('status')} at t = {t_end:.2f} s during "
+                     f"the {phase}, min margin {_f(m.get('min_margin'), 1, 3)}; last row's "
+                     f"normal forces {forces}. In the 0.5 s before: largest vertical body "
+                     f"speed {vz_m:.3f} m/s and joint-rate ratio {rw_m:.2f} (MuJoCo), "
+                     f"{vz_k:.3f} m/s and {rw_k:.2f} (kinematic twin, same window).")
+    return "\n".join(lines)
 
 
 def figures(runs: list[tuple[str, str, str, dict]]) -> list[Path]:
@@ -121,9 +186,7 @@ def figures(runs: list[tuple[str, str, str, dict]]) -> list[Path]:
         drawn = False
         for col, f in enumerate(FORMULATIONS):
             for plant, m in ((p, m) for s, p, ff, m in runs if s == sc and ff == f):
-                d = Path(str(m.get("run_dir") or ""))
-                if not d.is_absolute():
-                    d = RESULTS / "mujoco" / d
+                d = _run_dir(m)
                 if not (d / "timeseries.csv").exists():
                     continue
                 run = load_run(d)
@@ -161,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
         print("no runs: run `hybrid-qp bench benchmarks/bench_mujoco.toml` first")
         return 1
     made = [] if args.no_figures else figures(runs)
+    why = stops(runs)
     md = (f"## Kinematic plant vs MuJoCo (issue 13)\n\n`{COMMAND}`\n\n" + tables(runs)
+          + ("\n\nWhere the MuJoCo runs stopped:\n\n" + why if why else "")
           + "\n\n" + "".join(f"![{p.stem}](figures/{p.name})\n" for p in made))
     print(md)
     if args.results_md:

@@ -123,12 +123,15 @@ def test_the_state_must_be_the_last_one_returned(flat_silo4):
     assert plant.step(s1, np.zeros(km.n_joints), 0.01).state.t == pytest.approx(0.02)
 
 
-def test_a_blown_up_physics_step_is_reported_not_propagated(flat_silo4):
+def test_a_blown_up_physics_step_is_reported_not_propagated(flat_silo4, tmp_path,
+                                                            monkeypatch, caplog):
     km, plant = flat_silo4
     s = _settle(km, plant)
+    monkeypatch.chdir(tmp_path)
     plant.mj_data.qvel[7] = np.nan   # a diverged joint velocity
     ps = plant.step(s, np.zeros(km.n_joints), 0.01)
     assert not ps.converged
+    assert "unstable" in caplog.text and not (tmp_path / "MUJOCO_LOG.TXT").exists()
     assert np.isfinite(ps.state.qj).all() and np.isfinite(ps.state.T_world_B.translation).all()
     ps = plant.step(ps.state, np.zeros(km.n_joints), 0.01)   # and the run goes on
     assert ps.converged and all(ps.state.support)

@@ -47,6 +47,7 @@ plant; wheel slip is the physics' own (the slip fault is rejected).
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -72,6 +73,14 @@ from hybrid_qp.sim.terrain import Terrain
 from hybrid_qp.tolerances import LIMIT_TOL, RATE_TOL
 
 __all__ = ["MujocoPlant"]
+
+LOG = logging.getLogger("hybrid_qp.sim.mujoco")
+
+
+def _log_warning(message: str) -> None:
+    """MuJoCo's warning handler: to the log (its default appends to ``MUJOCO_LOG.TXT`` in the
+    working directory). The plant sees warnings through ``MjData.warning`` either way."""
+    LOG.warning("MuJoCo: %s", message.strip())
 
 
 class MujocoPlant:
@@ -100,6 +109,7 @@ class MujocoPlant:
         import mujoco
 
         self._mujoco = mujoco
+        mujoco.set_mju_user_warning(_log_warning)
         self.model = model
         self.terrain = terrain
         self.options = MujocoOptions() if options is None else options
