@@ -260,3 +260,23 @@ def test_the_package_imports_and_runs_kinematic_scenarios_without_mujoco(tmp_pat
                          timeout=300)
     assert out.returncode == 0, out.stderr
     assert "needs mujoco" in out.stdout
+
+
+def test_the_height_field_is_the_terrain_within_a_quarter_millimetre():
+    from hybrid_qp.sim.runner import path_extent
+
+    sc = load_scenario("short_bump")
+    ter = sc.terrain.true
+    mj = to_mjcf(load_description("silo4"), MujocoOptions(extent=path_extent(sc.path)), ter)
+    m = compile_model(mj)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    g = m.geom("terrain").id
+    rng = np.random.default_rng(0)
+    xy = np.column_stack([rng.uniform(0.25, 0.75, 500), rng.uniform(-2.3, -1.75, 500)])
+    top = 5.0
+    z = np.array([top - mujoco.mj_rayHfield(m, d, g, np.array([x, y, top]),
+                                            np.array([0.0, 0.0, -1.0])) for x, y in xy])
+    h = np.asarray(ter.height(xy[:, 0], xy[:, 1]))
+    assert h.max() > 0.07   # the samples cover the 8 cm bump
+    assert np.max(np.abs(z - h)) <= 2.5e-4

@@ -9,29 +9,36 @@ naming the scenario file and ``plant.<field>``. Nothing here imports ``mujoco``.
 
 The defaults (stated once, here):
 
-* servos (:mod:`~hybrid_qp.sim.mujoco.plant`): active joints ``kp = 3000`` N m/rad,
-  ``kv = 60`` N m s/rad, tracking the integrated commanded rates with velocity feed-forward;
-  wheels a velocity servo ``wheel_kv = 20`` N m s/rad while rolling; a held joint (a wheel
-  while walking, a passive joint not compliant in the mode) ``lock_kp = 3000``,
-  ``lock_kv = 30``; a compliant passive joint a spring-damper towards ``q0`` with
-  ``passive_stiffness = 30`` N m/rad, ``passive_damping = 2`` N m s/rad; every actuator
-  force clipped at ``torque_limit = 300`` N m; a rotor inertia ``armature = 0.01`` kg m^2
-  on every joint (a geared motor's reflected inertia; it also keeps the stiff servos of the
-  light wrist links stable at 1 ms);
+* servos (:mod:`~hybrid_qp.sim.mujoco.plant`): active joints ``kp = 10000`` N m/rad,
+  ``kv = 100`` N m s/rad (a stiff geared position servo: about 3 mrad of sag under a
+  standing knee's 27 N m), tracking the integrated commanded rates with velocity
+  feed-forward; wheels a velocity servo ``wheel_kv = 20`` N m s/rad while rolling; a held
+  joint (a wheel while walking, a passive joint not compliant in the mode)
+  ``lock_kp = 5000``, ``lock_kv = 30``; a compliant passive joint a spring-damper towards
+  ``q0`` with ``passive_stiffness = 200`` N m/rad, ``passive_damping = 5`` N m s/rad (a free
+  wrist above a disc foot that touches along a line would let the disc fall over: the spring
+  holds it, within a few degrees under the wrist's loads); every actuator force clipped at
+  ``torque_limit = 300`` N m; a rotor inertia ``armature = 0.01`` kg m^2 on every joint (a
+  geared motor's reflected inertia; it also keeps the stiff servos of the light wrist links
+  stable at 1 ms);
 * contact: ``friction = 1.0`` (sliding; ``condim = 3``, no torsional or rolling friction),
   ``solref = (0.004, 1.0)`` (time constant [s], damping ratio), ``solimp = (0.95, 0.99,
   0.001)``, elliptic friction cones with ``impratio = 10`` and ``noslip_iterations = 10``
-  (MuJoCo's no-slip post-solve: without it the soft contacts let loaded stance feet creep a
-  few mm/s under the legs' internal forces);
+  (MuJoCo's no-slip post-solve against the soft contacts' creep; on the flat walking test
+  it changes the stance-foot motion by less than 0.1 mm);
 * ``substep = 0.001`` s physics step (a control step of ``dt`` takes ``ceil(dt / substep)``
   equal substeps), ``settle_time = 1.0`` s of physics before ``t = 0``;
 * a stance leg carries (``PlantState.support``) when its terrain normal force exceeds
-  ``force_threshold = 1.0`` N or its clearance is within ``carry_gap = 0.001`` m (the
-  kinematic plant's ``carry_tol``);
-* terrain height field sampled every ``hfield_resolution = 0.02`` m (a 20 cm bump spans 10
-  samples) over ``extent`` (set by the runner from the path); flat terrain is a plane;
+  ``force_threshold = 1.0`` N or its disc's clearance is within ``carry_gap = 0.002`` m (the
+  validity hover limit; the kinematic plant's ``carry_tol`` is 1 mm): a four-legged stance
+  rocks on its diagonals by 1-2 mm through the servos' and contacts' compliance;
+* terrain height field sampled every ``hfield_resolution = 0.01`` m (a 20 cm bump spans 20
+  samples; its linear interpolation is within 0.25 mm of the shipped bumps) over ``extent``
+  (set by the runner from the path); flat terrain is a plane;
 * wheel discs are cylinders of the description's radius and half-width
-  ``wheel_half_width = 0.01`` m; point feet spheres of ``foot_radius = 0.01`` m.
+  ``wheel_half_width = 0.002`` m (the kinematic plant's contact is the disc's mid-plane: a
+  wider tread touches with its edge when the wheel is cambered, ``w sin(camber)`` lower);
+  point feet spheres of ``foot_radius = 0.01`` m.
 """
 
 from __future__ import annotations

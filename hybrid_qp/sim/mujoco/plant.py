@@ -26,8 +26,8 @@ State read from MuJoCo (:class:`~hybrid_qp.sim.plant.state.PlantState`): the fre
 pose is ``T_world_B``; joint positions ``qj`` (locked joints at ``q0``); ``v_B`` the LOCAL body
 twist ``(R^T v, w)``; ``qj_dot`` the joint velocities; a leg carries (``support``) when the
 terrain's normal force on its disc / foot exceeds ``force_threshold`` or its clearance is
-within ``carry_gap`` (the kinematic plant's ``carry_tol``: a rigid robot on four wheels rocks
-on three, the fourth within a fraction of a millimetre); ``wheel_contacts`` the
+within ``carry_gap`` (:mod:`~hybrid_qp.sim.mujoco.options`: a four-legged stance rocks on
+its diagonals by a millimetre or two); ``wheel_contacts`` the
 force-weighted centre of its contacts (a stance wheel without contact: its disc's lowest
 point, :mod:`~hybrid_qp.sim.plant.clearance`); ``footholds`` (walking stance legs) the
 leg-end pose (a point foot's origin snapped onto the terrain). A swing leg the terrain pushes
@@ -174,7 +174,7 @@ class MujocoPlant:
     def _set_mode(self, mode: str) -> None:
         """Servo gains of ``mode``; held joints hold their present angle."""
         o = self.options
-        m, d = self.mj_model, self.mj_data
+        m = self.mj_model
         q = self._read_qj()
         for j in self._jidx:
             a = self._act[j]
@@ -194,7 +194,6 @@ class MujocoPlant:
             m.actuator_gainprm[a, 0] = kp
             m.actuator_biasprm[a, :3] = (0.0, -kp, -kv)
         self._mode = mode
-        del d
 
     def _ctrl(self, q_ref: np.ndarray, rate: np.ndarray) -> np.ndarray:
         """(nu,) actuator inputs for references ``q_ref`` and feed-forward ``rate``."""
