@@ -252,9 +252,11 @@ def test_the_package_imports_and_runs_kinematic_scenarios_without_mujoco(tmp_pat
             "from hybrid_qp.sim.scenario import load_scenario\n"
             "from hybrid_qp.sim.runner import Simulation\n"
             "from hybrid_qp.control import load_formulation\n"
+            "from hybrid_qp.exceptions import ScenarioError\n"
             "try:\n"
             "    Simulation(load_scenario('mujoco_short_bump'), load_formulation('paper_pinv'))\n"
-            "except ImportError as exc:\n"
+            "except ScenarioError as exc:\n"
+            "    assert exc.field == 'plant.kind', exc\n"
             "    print('needs mujoco:', exc)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300)

@@ -172,7 +172,12 @@ class Simulation:
 
             opts = replace(scenario.plant.mujoco or MujocoOptions(),
                            extent=path_extent(scenario.path))
-            self.plant = MujocoPlant(self.model, scenario.terrain.true, opts, faults)
+            try:
+                self.plant = MujocoPlant(self.model, scenario.terrain.true, opts, faults)
+            except ImportError as exc:
+                raise ScenarioError(f"the MuJoCo plant needs the mujoco package (pip install "
+                                    f"mujoco, or the dev extra): {exc}", scenario.source,
+                                    "plant.kind", "mujoco") from None
         else:
             self.plant = Plant(self.model, scenario.terrain.true, faults)
         m = self.model
