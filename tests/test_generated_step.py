@@ -230,8 +230,13 @@ def test_rows_without_symbolic_parameters_keep_the_python_path(silo4_model):
     assert not rows_generate([*ctrl.rows, Plain()])
 
 
+NAMES_VM_COMPILED = ("paper_pinv", "qp_qpsolvers_daqp", "qp_equality_only")
+
+
 def test_vm_and_compiled_step_agree(silo4_model, monkeypatch):
-    """The compiled library and the SX VM give the same step (one phase, both laws)."""
+    """The compiled library and the SX VM give the same step as the Python path (one phase;
+    both laws; qp_equality_only has unbounded actuated columns: infinite bounds through the
+    compiled active-row thresholds)."""
     parts = resolve_partitions("default", "silo4", silo4_model)
     pb = random_problem(silo4_model, parts, np.random.default_rng(6), "walking", "leg2")
     results = {}
@@ -240,12 +245,15 @@ def test_vm_and_compiled_step_agree(silo4_model, monkeypatch):
             monkeypatch.delenv("HYBRID_QP_NO_COMPILE", raising=False)
         else:
             monkeypatch.setenv("HYBRID_QP_NO_COMPILE", "1")
-        for name in ("paper_pinv", "qp_qpsolvers_daqp"):
+        for name in NAMES_VM_COMPILED:
             ctrl = make_controller(silo4_model, _gen(load_formulation(name)))
             results[(name, compiled)] = ctrl.step(pb)
             (g,) = ctrl._gen.values()
             (fn,) = g._fns.values()
             assert fn.fn.class_name() == ("External" if compiled else "SXFunction")
-    for name in ("paper_pinv", "qp_qpsolvers_daqp"):
+    for name in NAMES_VM_COMPILED:
+        ref = make_controller(silo4_model, load_formulation(name)).step(pb)
         a, b = results[(name, False)], results[(name, True)]
         assert _diff(a.qj_dot, b.qj_dot) < TOL
+        assert ref.active == a.active == b.active, name
+        assert _diff(ref.qj_dot, b.qj_dot) < (TOL if name == "paper_pinv" else 1e-6)

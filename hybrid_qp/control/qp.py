@@ -79,7 +79,11 @@ from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.partition import PartitionedSystem
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["QPController", "CasadiQPStructure", "BuiltQP", "GeneratedQP", "injected_solution"]
+__all__ = ["ACTIVE_TOL", "QPController", "CasadiQPStructure", "BuiltQP", "GeneratedQP",
+           "injected_solution"]
+
+ACTIVE_TOL = 1e-7
+"""Tolerance of the active-row test (relative for bounds, absolute for rows)."""
 
 
 @dataclass
@@ -348,9 +352,16 @@ class QPController:
         st = self.structure(part.mode, part.phase, n_X, n_eq, part.n_d, part.n_a, steps)
         H, c, C, h, lb, ub = st.fn(qp_parameters(st.slack, sym, steps, self.rows, ctx, part))
         g.meta = _RowNames.build(self.model, sys, steps, st)
+        # the active-bound test's thresholds of the named bounds, computed in the function;
+        # |b| capped at 1e300 so that an infinite bound keeps an infinite threshold (which no
+        # finite X reaches) instead of inf - inf; finite bounds are unaffected
+        idx = [int(i) for i in g.meta.bound_idx]
+        hi, lo = ub[idx], lb[idx]
+        bands = ca.horzcat(hi - ACTIVE_TOL * ca.fmax(1.0, ca.fmin(ca.fabs(hi), 1e300)),
+                           lo + ACTIVE_TOL * ca.fmax(1.0, ca.fmin(ca.fabs(lo), 1e300)))
         fn = ca.Function(g.tag("qp", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt],
                          [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A,
-                                                  sym.T_b)])
+                                                  sym.T_b, bands)])
         return fn, (f"QP step of {self.model.description.name} {part.mode}/{part.phase} "
                     f"on legs {list(g.legs)}")
 
@@ -367,7 +378,7 @@ class QPController:
         out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]))
         if out is None:
             return None
-        stats, H, c, C, h, lb, ub, b, A, T_b = out
+        stats, H, c, C, h, lb, ub, b, A, T_b, bands = out
         meta: _RowNames = g.meta
         n_eq = A.shape[0]
         ineq = meta.n_ineq > 0
@@ -379,7 +390,7 @@ class QPController:
         extras = {"objective": st[0], "margin": st[2], "Lambda_to": st[1],
                   "null_space_norm": st[3], "null_space_tip_norm": st[5], "tip_rate": st[4]}
         return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A.copy(), T_b.copy(), extras,
-                           g.command, time.perf_counter() - t0)
+                           g.command, time.perf_counter() - t0, bands.copy())
 
     def _step_generated(self, problem: ControlProblem, g: GeneratedStep) -> StepResult | None:
         q = self.generated_qp(problem)
@@ -387,13 +398,14 @@ class QPController:
             return None
         command, Y_cmd = q.command, q.Y_cmd
         return self._complete(problem, q.problem, q.n_X, q.names.n_s, q.names, Y_cmd,
-                              q.build_time, q.A, q.T_b, lambda X: command(X, Y_cmd), q.extras)
+                              q.build_time, q.A, q.T_b, lambda X: command(X, Y_cmd), q.extras,
+                              q.bands)
 
     # ------------------------------------------------------------------ solve, command
     def _complete(self, problem: ControlProblem, prob: QPProblem, n_X: int, n_s: int,
                   names: _RowNames, Y_cmd: np.ndarray, build_time: float, A: np.ndarray,
-                  T_b: np.ndarray, command, extras: dict[str, float]  # noqa: ANN001
-                  ) -> StepResult:
+                  T_b: np.ndarray, command, extras: dict[str, float],  # noqa: ANN001
+                  bands: np.ndarray | None = None) -> StepResult:
         """Solve the built QP and turn its answer (or the fallback's) into the step result."""
         sys = problem.system
         part = sys.part
@@ -424,7 +436,7 @@ class QPController:
             slack_max = float(np.max(np.abs(s_vec)))
         active: list[str] = []
         if not fallback:
-            active = names.active(X, x, prob)
+            active = names.active(X, x, prob, bands)
         z, qj_dot = command(X)
         body_twist = T_b @ z[sys.z_slices.body]
         if fallback == "stop":
@@ -453,6 +465,7 @@ class GeneratedQP:
         Y_cmd: (n_d + n_k,) the commanded rates; A: (n_eq, n_X) of (10); T_b: (6, 6).
         extras: objective, margin, Lambda_to and the null-space step's norms.
         command: ``X, Y_cmd -> (z, qj_dot)``; build_time: [s].
+        bands: (k, 2) the active-bound thresholds of the named bounds (``_RowNames.active``).
     """
 
     problem: QPProblem
@@ -464,6 +477,7 @@ class GeneratedQP:
     extras: dict[str, float]
     command: CommandMap
     build_time: float
+    bands: np.ndarray
 
 
 @dataclass
@@ -498,23 +512,31 @@ class _RowNames:
         return cls(st.n_ineq, st.n_s, np.array(idx, dtype=int),
                    [bound_names[i] for i in idx], row_names)
 
-    def active(self, X: np.ndarray, x: np.ndarray | None, prob: QPProblem) -> list[str]:
+    def active(self, X: np.ndarray, x: np.ndarray | None, prob: QPProblem,
+               bands: np.ndarray | None = None) -> list[str]:
         """``name:upper`` / ``name:lower`` of the bounds ``X`` sits on (relative tolerance
-        1e-7), then the inequality rows within 1e-7 of their bound."""
-        tol = 1e-7
+        :data:`ACTIVE_TOL`: ``X >= ub - tol max(1, |ub|)``, finite bounds only), then the
+        inequality rows within ``ACTIVE_TOL`` of their bound. ``bands`` (k, 2): those two
+        thresholds of the named bounds, already computed (infinite for an infinite bound)."""
+        tol = ACTIVE_TOL
         out: list[str] = []
         if self.bound_idx.size:
             i = self.bound_idx
-            Xi, hi, lo = X[i], prob.ub[i], prob.lb[i]
-            fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
-            hi, lo = np.where(fin_hi, hi, 0.0), np.where(fin_lo, lo, 0.0)  # no inf - inf
-            up = fin_hi & (Xi >= hi - tol * np.maximum(1.0, np.abs(hi)))
-            down = ~up & fin_lo & (Xi <= lo + tol * np.maximum(1.0, np.abs(lo)))
+            Xi = X[i]
+            if bands is None:
+                hi, lo = prob.ub[i], prob.lb[i]
+                fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
+                hi, lo = np.where(fin_hi, hi, 0.0), np.where(fin_lo, lo, 0.0)  # no inf - inf
+                up = fin_hi & (Xi >= hi - tol * np.maximum(1.0, np.abs(hi)))
+                down = ~up & fin_lo & (Xi <= lo + tol * np.maximum(1.0, np.abs(lo)))
+            else:
+                up = Xi >= bands[:, 0]
+                down = ~up & (Xi <= bands[:, 1])
             for k in np.flatnonzero(up | down):
                 out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
         if prob.G is not None and prob.h is not None and x is not None:
             viol = prob.G @ x - prob.h
-            out += [self.row_names[k] for k in np.flatnonzero(viol > -1e-7)]
+            out += [self.row_names[k] for k in np.flatnonzero(viol > -tol)]
         return out
 
 
