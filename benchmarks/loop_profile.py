@@ -1,7 +1,8 @@
 """Where a closed-loop step's time goes: a cProfile of one run, grouped by component.
 
-Runs ``--scenario`` with ``--formulation`` for ``--duration`` seconds under cProfile (after a
-2 s warm-up run that compiles or loads a generated engine) and prints the cumulative time
+Runs ``--scenario`` with ``--formulation`` for ``--duration`` seconds under cProfile (after an
+unprofiled warm-up run of the same length, which compiles or loads the generated functions
+it needs) and prints the cumulative time
 per loop step of the loop's parts: the controller's step (and inside it the objective with
 the tip-over rates, the QP's data, the backend's solve), eq. (10), the reference (and the
 contact clearances it feeds back), the plant's step (its contact solve), the run's own
@@ -42,6 +43,10 @@ PARTS = (
     ("    QP data (objective, rows, CasADi data function)", "hybrid_qp/control/qp.py", "build"),
     ("      objective with the tip-over rates", "hybrid_qp/control/objective.py",
      "evaluate_objective"),
+    ("    QP data from the compiled step (generated)", "hybrid_qp/control/qp.py",
+     "generated_qp"),
+    ("    the compiled step's function call (generated)",
+     "hybrid_qp/control/generated_step.py", "__call__"),
     ("    backend solve", "hybrid_qp/control/solvers/base.py", "solve"),
     ("plant step (contact solve)", "hybrid_qp/sim/plant/plant.py", "step"),
     ("monitoring: tip-over margin of the carrying contacts", "hybrid_qp/stability.py",
@@ -56,7 +61,10 @@ PARTS = (
 def profile(scenario: str, formulation: str, duration: float) -> tuple[dict[str, float], int]:
     """``({label: cumulative seconds}, steps)`` of one profiled run."""
     with tempfile.TemporaryDirectory(prefix="hybrid_qp_loop_profile_") as d:
-        run_experiment(scenario, formulation, Path(d) / "warm", progress=False, duration=2.0)
+        # the warm-up meets every mode/phase the profiled run meets, so that compiling or
+        # loading generated functions (once per process) falls outside the profile
+        run_experiment(scenario, formulation, Path(d) / "warm", progress=False,
+                       duration=duration)
         prof = cProfile.Profile()
         prof.enable()
         res = run_experiment(scenario, formulation, Path(d) / "run", progress=False,

@@ -14,6 +14,7 @@ hybrid-qp bench benchmarks/bench_tip_circle.toml --no-progress
 hybrid-qp bench benchmarks/bench_engines.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
 python benchmarks/loop_profile.py --formulation qp_direct_daqp_generated --results-md benchmarks/RESULTS.md
+python benchmarks/solve_floor.py --duration 8 --results-md benchmarks/RESULTS.md
 python benchmarks/bad_inputs_table.py --results-md benchmarks/RESULTS.md
 hybrid-qp analyze > benchmarks/results/analyze.txt
 hybrid-qp plots benchmarks/results/paper/runs/paper_circle-paper_pinv-r1 benchmarks/results/paper/runs/paper_circle-qp_qpsolvers_daqp-r1 --out benchmarks/figures --force
@@ -26,6 +27,7 @@ python benchmarks/engine_table.py --results-md benchmarks/RESULTS.md
 rm -rf benchmarks/results/mujoco
 hybrid-qp bench benchmarks/bench_mujoco.toml --no-progress
 python benchmarks/mujoco_table.py --results-md benchmarks/RESULTS.md
+# step_time.py times PlaCo when its venv exists: bash benchmarks/placo_venv.sh (once).
 # Not run here (about 2 h on 2 cores): the tip-over ablation on five seed terrains,
 #   hybrid-qp bench benchmarks/bench_tip_seeds.toml --no-progress
 #   python benchmarks/tip_ablation.py --bench tip_seeds --results-md benchmarks/RESULTS.md --force

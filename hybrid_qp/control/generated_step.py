@@ -62,7 +62,7 @@ from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.null_space import NULL_SPACE_STEPS
 from hybrid_qp.control.objective import actuated_joint_indices
 from hybrid_qp.control.rows import ConstraintRow, RowStep, RowSymbols
-from hybrid_qp.engine.compiled import Buffered, compile_function
+from hybrid_qp.engine.compiled import Buffered, cache_dir, compile_function, compiler
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.partition import PhasePartition
 from hybrid_qp.robot.model import KinematicsModel
@@ -80,6 +80,19 @@ STAT_NAMES = ("f", "Lambda_to", "margin", "null_space_norm", "tip_rate", "tip_no
 """The entries of every generated step's ``stats`` output, in order."""
 
 _TINY = 1e-12  # as hybrid_qp.control.null_space
+
+#: Per process: the step functions already built (loaded or compiled) and the formulation's
+#: metadata of each, keyed by what their expression depends on (GeneratedStep): a second
+#: controller of the same robot and formulation (the next run of a bench worker, a profile
+#: after its warm-up) skips the ~0.1 s of rebuilding an expression to find its cache key.
+_BUILT: dict[tuple[object, ...], tuple[ca.Function, Any]] = {}
+
+
+def compile_cache_marker() -> tuple[str | None, str]:
+    """Whether functions compile (and with what) and where they are cached: part of the
+    memo key, so that switching ``HYBRID_QP_NO_COMPILE`` or the cache in a process builds
+    anew."""
+    return compiler(), str(cache_dir())
 
 
 def rows_generate(rows: Sequence[ConstraintRow]) -> bool:
@@ -342,18 +355,33 @@ class GeneratedStep:
         self.problem = problem
         self._build = build
         self.meta: Any = None
+        part = problem.system.part
+        # what the expression depends on: the robot, the formulation (every field), the
+        # partition's index sets, the carrying legs (and, per function, the order); the
+        # compile cache's own key (a hash of the expression) stays the authority on disk
+        self._memo_key = (compile_cache_marker(), repr(model.description), repr(cfg),
+                          part.mode, part.phase, part.act.tobytes(), part.unk.tobytes(),
+                          part.des.tobytes(), part.kno.tobytes(), self.legs)
         self._fns: dict[tuple[int, ...] | None, Buffered] = {}
         self.order: tuple[int, ...] | None = None
         self.command = CommandMap(model, problem)
         self.joints = problem.system.joints
 
     def function(self, order: tuple[int, ...] | None) -> Buffered:
+        """The function of one support order: built (or taken from this process's memo of
+        built functions, :data:`_BUILT`), then loaded from the compile cache or compiled."""
         fn = self._fns.get(order)
         if fn is None:
-            sym = build_symbolics(self.model, self.cfg, self.engine, self.problem, self.legs,
-                                  order)
-            sx, what = self._build(self, sym, order)
-            fn = Buffered(compile_function(sx, what))
+            key = (self._memo_key, order)
+            built = _BUILT.get(key)
+            if built is None:
+                sym = build_symbolics(self.model, self.cfg, self.engine, self.problem,
+                                      self.legs, order)
+                sx, what = self._build(self, sym, order)
+                built = (compile_function(sx, what), self.meta)
+                _BUILT[key] = built
+            fn = Buffered(built[0])  # its own buffers: steps of two controllers never share
+            self.meta = built[1]
             self._fns[order] = fn
         return fn
 
