@@ -366,6 +366,14 @@ class GeneratedStep:
         self.order: tuple[int, ...] | None = None
         self.command = CommandMap(model, problem)
         self.joints = problem.system.joints
+        self.zeros_u = np.zeros(part.n_u)  # the pinv law's X_unk(t-1) input when it has none
+        self._dt = (math.nan, np.zeros(1))
+
+    def dt_input(self, dt: float) -> np.ndarray:
+        """``dt`` as the (1,) input array (the same array while ``dt`` stays)."""
+        if self._dt[0] != dt:
+            self._dt = (dt, np.array([dt], dtype=float))
+        return self._dt[1]
 
     def function(self, order: tuple[int, ...] | None) -> Buffered:
         """The function of one support order: built (or taken from this process's memo of

@@ -229,8 +229,8 @@ class PinvController:
         prev = self._prev_unk.get(key) if self._last_key == key else None
         use_prev = (self.cfg.unknown_estimate == "previous" and prev is not None
                     and prev.shape == (part.n_u,) and bool(np.isfinite(prev).all()))
-        out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]),
-                prev if use_prev else np.zeros(part.n_u))
+        out = g(problem.qj, problem.R_world_B, Y_cmd, g.dt_input(problem.dt),
+                prev if use_prev else g.zeros_u)
         if out is None:  # before the fault hook: the reference path calls it once
             return None
         stats, X, X_prev, res, T_b = out
@@ -257,7 +257,7 @@ class PinvController:
         else:
             res_v = float(res[1 if use_prev else 0, 0])
         return StepResult(x_act=Xc[:n_a], x_unk=Xc[n_a:], z=z, qj_dot=qj_dot,
-                          body_twist=T_b @ z[sys.z_slices.body], status=status,
+                          body_twist=T_b @ z[g.command.body], status=status,
                           solver="pinv", fallback=fallback,
                           solve_time=time.perf_counter() - t0, eq_residual=res_v, extras=extras)
 

@@ -375,7 +375,7 @@ class QPController:
         t0 = time.perf_counter()
         g = self._generated_step(problem)
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
-        out = g(problem.qj, problem.R_world_B, Y_cmd, np.array([problem.dt]))
+        out = g(problem.qj, problem.R_world_B, Y_cmd, g.dt_input(problem.dt))
         if out is None:
             return None
         stats, H, c, C, h, lb, ub, b, A, T_b, bands = out
