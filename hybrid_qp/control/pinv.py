@@ -137,9 +137,9 @@ class PinvController:
         """One control step. A failed or non-finite solve is reported, never raised: the
         documented safe command is then ``stop`` (zero actuated and wheel rates)."""
         if self._generate:
-            res = self._step_generated(problem)
-            if res is not None:
-                return res
+            compiled = self._step_generated(problem)
+            if compiled is not None:
+                return compiled
         t0 = time.perf_counter()
         sys = problem.system
         part = sys.part

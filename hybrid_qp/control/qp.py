@@ -310,9 +310,9 @@ class QPController:
 
     def step(self, problem: ControlProblem) -> StepResult:
         if self._generate:
-            res = self._step_generated(problem, self._generated_step(problem))
-            if res is not None:
-                return res
+            compiled = self._step_generated(problem, self._generated_step(problem))
+            if compiled is not None:
+                return compiled
         built, Y_cmd, obj = self.build(problem)
         sys = problem.system
         meta = _RowNames.of(built)
