@@ -61,9 +61,10 @@ from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.null_space import NULL_SPACE_STEPS
 from hybrid_qp.control.objective import actuated_joint_indices
-from hybrid_qp.control.rows import ConstraintRow, RowStep, RowSymbols
+from hybrid_qp.control.rows import ConstraintRow, RowContext, RowStep, RowSymbols
 from hybrid_qp.engine.compiled import Buffered, cache_dir, compile_function, compiler
 from hybrid_qp.engine.generated import GeneratedEngine
+from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.partition import PhasePartition
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.robot.symbolic import c_identifier
@@ -439,10 +440,14 @@ class GeneratedStep:
 
 
 def qp_parameters(structure_slack: bool, sym: StepSymbolics, steps: Sequence[RowStep],
-                  rows: Sequence[ConstraintRow], ctx_rows, part: PhasePartition  # noqa: ANN001
+                  rows: Sequence[ConstraintRow], ctx_rows: RowContext, part: PhasePartition
                   ) -> ca.SX:
     """The packed parameter vector of :class:`~hybrid_qp.control.qp.CasadiQPStructure` as
-    SX expressions of the step's inputs (same order as its ``pack``)."""
+    SX expressions of the step's inputs (same order as its ``pack``).
+
+    Raises:
+        HybridQPError: A row's symbolic parameter has another shape than its layout says.
+    """
     parts = [ca.vec(sym.A)]
     if structure_slack:
         parts.append(ca.vec(sym.B1))
@@ -455,8 +460,8 @@ def qp_parameters(structure_slack: bool, sym: StepSymbolics, steps: Sequence[Row
         for name, shape in step.layout.params:
             v = ca.SX(p[name])
             if v.shape != shape:
-                raise ValueError(f"row {type(row).__name__}: symbolic parameter {name!r} is "
-                                 f"{v.shape[0]}x{v.shape[1]}, its layout says "
-                                 f"{shape[0]}x{shape[1]}")
+                raise HybridQPError(f"row {type(row).__name__}: symbolic parameter {name!r} "
+                                    f"is {v.shape[0]}x{v.shape[1]}, its layout says "
+                                    f"{shape[0]}x{shape[1]}")
             parts.append(ca.vec(v))
     return ca.vertcat(*parts)
