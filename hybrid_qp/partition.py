@@ -31,8 +31,11 @@ Partitions are data (TOML), one table per mode with optional phases, e.g.::
 Patterns are shell globs over the names; ``{swing}`` expands to the phase's swing leg (to
 nothing in phase ``none``), ``{stance}`` to every other leg. At most one set may be
 ``"rest"``. ``phases`` is a non-empty list of distinct phases (default: the mode name, one
-unphased partition). A simulation checks, before it starts, that the file has a partition
-for every mode/phase its gait can reach (:meth:`Partitions.require`).
+unphased partition). A mode whose phases name swing legs but not ``none`` gets phase
+``none`` by default, from the same template (every leg in stance, the ``{swing}`` patterns
+matching nothing): the all-feet-down shift of a gait needs it. A simulation checks, before it
+starts, that the file has a partition for every mode/phase its gait can reach
+(:meth:`Partitions.require`).
 """
 
 from __future__ import annotations
@@ -388,6 +391,10 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
                               f"mode name; legs: " + ", ".join(legs), ph)
             if ph in phase_keys[:k]:
                 raise mf.fail(f"phases[{k}]", f"phase {ph!r} is listed twice", ph)
+        if "none" not in phase_keys and any(ph in legs for ph in phase_keys):
+            # the stated default: a gait's all-feet-down shift needs phase "none"; it comes
+            # from the same template (module docstring)
+            phase_keys = [*phase_keys, "none"]
         raw: dict[str, Any] = {}
         for s in SETS:
             v = mf.data.get(s)

@@ -179,3 +179,22 @@ def test_bad_phase_and_missing_set(silo4_model):
         parse_partitions({"modes": {"rolling": bad}}, silo4_model)
     with pytest.raises(PartitionError, match="no partition for mode 'flying'"):
         _parts(silo4_model).get("flying")
+
+
+def test_walking_phases_without_none_get_the_stated_default(silo4_model, tmp_path):
+    """The paper's walking sets list only swing phases: phase none comes from the same
+    template (every leg in stance, {swing} patterns matching nothing); an unphased mode
+    gets no such phase."""
+    paper = partitions_path("silo4").with_name("silo4.paper.partitions.toml")
+    parts = load_partitions(paper, silo4_model)
+    none = parts.get("walking", "none")
+    leg1 = parts.get("walking", "leg1")
+    assert none.swing is None and none.stance == ("leg1", "leg2", "leg3", "leg4")
+    assert none.n_d == 0 and leg1.n_d == 3  # the paper desires only the swing foot
+    assert set(none.names_of(none.act)) == set(leg1.names_of(leg1.act))
+    assert ("rolling", "none") not in parts.phases
+    f = tmp_path / "p.toml"
+    f.write_text('[modes.walking]\nphases = ["leg1", "none"]\nactuated = ["*.shoulder", '
+                 '"*.hip", "*.knee"]\ndesired = ["{swing}.end.vx"]\nunknown = ["body.*"]\n'
+                 'known = "rest"\n')
+    assert sorted(p for _, p in load_partitions(f, silo4_model).phases) == ["leg1", "none"]
