@@ -58,6 +58,7 @@ from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.mujoco.mjcf import compile_model, to_mjcf
 from hybrid_qp.sim.mujoco.options import MujocoOptions
+from hybrid_qp.sim.plant.actuation import clamp_to_limits, commanded_joints, measure, saturate
 from hybrid_qp.sim.plant.arguments import (
     check_dt,
     check_joint_vector,
@@ -68,9 +69,8 @@ from hybrid_qp.sim.plant.arguments import (
 )
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.plant.options import PlantOptions
-from hybrid_qp.sim.plant.state import Measurement, PhysicsSample, PlantState, PlantStep, copy_pose
+from hybrid_qp.sim.plant.state import Measurement, PhysicsSample, PlantState, PlantStep
 from hybrid_qp.sim.terrain import Terrain
-from hybrid_qp.tolerances import LIMIT_TOL, RATE_TOL
 
 __all__ = ["MujocoPlant"]
 
@@ -145,8 +145,7 @@ class MujocoPlant:
         self._aidx = self._act[self._jidx]
         roles = np.array(model.roles)
         self._roles = roles
-        self._commanded = {"rolling": (roles == "active") | (roles == "wheel"),
-                           "walking": roles == "active"}
+        self._commanded = commanded_joints(model)
         self._compliant = {mode: np.array([j.compliant_in(mode) for j in model.joints])
                            for mode in ("rolling", "walking")}
         self._terrain_geom = m.geom("terrain").id
@@ -399,11 +398,12 @@ class MujocoPlant:
         m, d = self.mj_model, self.mj_data
         if new_mode != self._mode:
             self._set_mode(new_mode)
-        rate, saturated, rate_worst = self._saturate(qd, new_mode)
+        rate, saturated, rate_worst = saturate(self.model, self._commanded[new_mode], qd)
         f = self.faults
         if f.faults and self._stuck is not None and f.stuck_start <= state.t < f.stuck_end:
             rate[self._stuck] = 0.0
-        q_new, nviol, worst = self._integrate(rate, dt)
+        # the new servo references (the kinematic plant's limit rule, on the references)
+        q_new, nviol, worst = clamp_to_limits(self.model, self._q_ref, rate, dt)
         n_sub = max(1, int(math.ceil(dt / self.options.substep - 1e-9)))
         m.opt.timestep = dt / n_sub
         saved = (d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.qacc_warmstart.copy())
@@ -460,44 +460,7 @@ class MujocoPlant:
     def measure(self, state: PlantState) -> Measurement:
         """The controller's view of ``state`` (as :meth:`hybrid_qp.sim.plant.Plant.measure`:
         roll and pitch with IMU noise when enabled, the rest exact)."""
-        state = check_state(state, "MujocoPlant.measure")
-        roll, pitch, yaw = (float(v) for v in pin.rpy.matrixToRpy(state.T_world_B.rotation))
-        f = self.faults
-        if f.faults and f.imu_noise > 0.0:
-            dr, dp = self._imu_rng.normal(0.0, f.imu_noise, size=2)
-            roll += float(dr)
-            pitch += float(dp)
-        T = pin.SE3(pin.rpy.rpyToMatrix(roll, pitch, yaw), state.T_world_B.translation.copy())
-        return Measurement(t=state.t, mode=state.mode, T_world_B=T, qj=state.qj.copy(),
-                           stance=state.stance,
-                           footholds=tuple(copy_pose(F) for F in state.footholds),
-                           roll=roll, pitch=pitch, yaw=yaw)
-
-    # ------------------------------------------------------------------ internals
-    def _saturate(self, qd: np.ndarray, mode: str) -> tuple[np.ndarray, tuple[str, ...], float]:
-        """Rates the servos execute (the kinematic plant's rule, ``Plant._saturate``)."""
-        commanded = self._commanded[mode]
-        rate = np.where(commanded, qd, 0.0)
-        v = self.model.velocity
-        ratio = np.abs(rate) / v
-        sat = ratio > 1.0 + RATE_TOL
-        worst = float(np.max(ratio[commanded])) if commanded.any() else 0.0
-        if not sat.any():
-            return rate, (), worst
-        names = tuple(self.model.joint_names[j] for j in np.flatnonzero(sat))
-        return np.where(sat, np.clip(rate, -v, v), rate), names, worst
-
-    def _integrate(self, rate: np.ndarray, dt: float) -> tuple[np.ndarray, int, float]:
-        """The new servo references: ``(q_ref, limit violations, worst excess)`` (the
-        kinematic plant's rule, on the references)."""
-        cmd = self._q_ref + rate * dt
-        lo, hi = self.model.lower, self.model.upper
-        excess = np.maximum(np.maximum(cmd - hi, lo - cmd), 0.0)
-        viol = (rate != 0.0) & (excess > LIMIT_TOL)
-        if not viol.any():
-            return cmd, 0, 0.0
-        return np.where(viol, np.clip(cmd, lo, hi), cmd), int(np.count_nonzero(viol)), \
-            float(np.max(excess[viol]))
+        return measure(state, self.faults, self._imu_rng, "MujocoPlant.measure")
 
 
 def _with_t(s: PlantState, t: float) -> PlantState:

@@ -7,6 +7,8 @@ One concept per module, upstream first:
 * :mod:`~hybrid_qp.sim.plant.state`: what the plant returns (:class:`PlantState`,
   :class:`PlantStep`, :class:`Measurement`);
 * :mod:`~hybrid_qp.sim.plant.arguments`: checks of the public methods' arguments;
+* :mod:`~hybrid_qp.sim.plant.actuation`: the rate, limit and measurement rules every plant
+  applies (the kinematic one here, a physics one in :mod:`hybrid_qp.sim.mujoco`);
 * :mod:`~hybrid_qp.sim.plant.kinematics`: the plant's own forward kinematics;
 * :mod:`~hybrid_qp.sim.plant.contact`: the wheel and foot contact model (stance sets, disc
   contact points, normals, tangent bases, soft targets, mode and stance changes);

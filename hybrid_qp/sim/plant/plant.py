@@ -72,6 +72,7 @@ import pinocchio as pin
 
 from hybrid_qp.exceptions import ConfigError
 from hybrid_qp.robot.model import KinematicsModel
+from hybrid_qp.sim.plant.actuation import clamp_to_limits, commanded_joints, measure, saturate
 from hybrid_qp.sim.plant.arguments import (
     check_dt,
     check_joint_vector,
@@ -84,10 +85,9 @@ from hybrid_qp.sim.plant.closure import Closure, ClosureSolution
 from hybrid_qp.sim.plant.contact import E3, Contacts, Stance
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.options import PlantOptions
-from hybrid_qp.sim.plant.state import ContactNormals, Measurement, PlantState, PlantStep, copy_pose
+from hybrid_qp.sim.plant.state import ContactNormals, Measurement, PlantState, PlantStep
 from hybrid_qp.sim.plant.support import select_support
 from hybrid_qp.sim.terrain import Terrain
-from hybrid_qp.tolerances import LIMIT_TOL, RATE_TOL
 
 __all__ = ["Plant"]
 
@@ -127,10 +127,8 @@ class Plant:
         self.closure = Closure(model, terrain, self.kinematics, self.contacts, o)
         self.leg_names: tuple[str, ...] = self.contacts.leg_names
         self.rolling_sign: tuple[float, ...] = self.contacts.rolling_sign
-        roles = np.array(model.roles)
-        self._commanded = {"rolling": (roles == "active") | (roles == "wheel"),
-                           "walking": roles == "active"}
-        self._passive_mask = roles == "passive"
+        self._commanded = commanded_joints(model)
+        self._passive_mask = np.array(model.roles) == "passive"
         self._stuck: int | None = None
         if o.stuck_joint is not None:
             if o.stuck_joint not in model.joint_names:
@@ -217,7 +215,7 @@ class Plant:
             else check_stance(stance, self.leg_names, src)
         o = self.options
         n = self.n_legs
-        rate, saturated, rate_worst = self._saturate(qd, new_mode)
+        rate, saturated, rate_worst = saturate(self.model, self._commanded[new_mode], qd)
         q_new, nviol, worst = self._integrate(state, rate, dt)
         if o.passive_relax > 0.0:
             # a leg out of stance: its joints compliant in this mode spring back towards
@@ -336,18 +334,7 @@ class Plant:
         Raises:
             ConfigError: When ``state`` is not a PlantState.
         """
-        state = check_state(state, "Plant.measure")
-        roll, pitch, yaw = (float(v) for v in pin.rpy.matrixToRpy(state.T_world_B.rotation))
-        o = self.options
-        if o.faults and o.imu_noise > 0.0:
-            dr, dp = self._imu_rng.normal(0.0, o.imu_noise, size=2)
-            roll += float(dr)
-            pitch += float(dp)
-        T = pin.SE3(pin.rpy.rpyToMatrix(roll, pitch, yaw), state.T_world_B.translation.copy())
-        return Measurement(t=state.t, mode=state.mode, T_world_B=T, qj=state.qj.copy(),
-                           stance=state.stance,
-                           footholds=tuple(copy_pose(F) for F in state.footholds),
-                           roll=roll, pitch=pitch, yaw=yaw)
+        return measure(state, self.options, self._imu_rng, "Plant.measure")
 
     # ------------------------------------------------------------------ internals
     def _state(self, t: float, T: pin.SE3, qj: np.ndarray, mode: str,
@@ -388,24 +375,6 @@ class Plant:
                           qj_dot=np.zeros(self.model.n_joints) if qj_dot is None else qj_dot,
                           normals=normals)
 
-    def _saturate(self, qd: np.ndarray, mode: str) -> tuple[np.ndarray, tuple[str, ...], float]:
-        """The rates the actuators execute: ``(rates, saturated joint names, worst ratio)``.
-
-        Joints not commanded in ``mode`` get 0. A command beyond ``v (1 + RATE_TOL)`` is
-        clipped to ``+-v`` (``model.velocity``); the others are returned unchanged (bit for
-        bit). The worst ratio is ``max |q_dot_cmd| / v`` over the commanded joints.
-        """
-        commanded = self._commanded[mode]
-        rate = np.where(commanded, qd, 0.0)
-        v = self.model.velocity  # > 0 for every joint (the description checks it)
-        ratio = np.abs(rate) / v
-        sat = ratio > 1.0 + RATE_TOL
-        worst = float(np.max(ratio[commanded])) if commanded.any() else 0.0
-        if not sat.any():
-            return rate, (), worst
-        names = tuple(self.model.joint_names[j] for j in np.flatnonzero(sat))
-        return np.where(sat, np.clip(rate, -v, v), rate), names, worst
-
     def _integrate(self, state: PlantState, rate: np.ndarray, dt: float
                    ) -> tuple[np.ndarray, int, float]:
         """Integrate executed rates: ``(qj, limit violations, worst excess)``."""
@@ -413,15 +382,7 @@ class Plant:
         rate = rate.copy()
         if o.faults and self._stuck is not None and o.stuck_start <= state.t < o.stuck_end:
             rate[self._stuck] = 0.0
-        cmd = state.qj + rate * dt
-        lo, hi = self.model.lower, self.model.upper
-        excess = np.maximum(np.maximum(cmd - hi, lo - cmd), 0.0)  # 0 for unbounded joints
-        # a command within LIMIT_TOL of a limit is a solver's round-off, not a violation
-        viol = (rate != 0.0) & (excess > LIMIT_TOL)
-        if not viol.any():
-            return cmd, 0, 0.0
-        return np.where(viol, np.clip(cmd, lo, hi), cmd), int(np.count_nonzero(viol)), \
-            float(np.max(excess[viol]))
+        return clamp_to_limits(self.model, state.qj, rate, dt)
 
     def _slip(self, k: int) -> np.ndarray:
         """(k,) slip fractions of the wheels this step."""
