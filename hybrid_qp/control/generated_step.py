@@ -68,7 +68,7 @@ from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.partition import PhasePartition
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.robot.symbolic import c_identifier
-from hybrid_qp.stability import check_contact_legs, checked_support_order
+from hybrid_qp.stability import check_contact_legs
 
 __all__ = ["RANK_TOL", "STAT_NAMES", "CommandMap", "GeneratedStep", "PseudoInverse",
            "StepSymbolics", "rows_generate", "qp_parameters", "build_symbolics"]
@@ -233,7 +233,7 @@ def build_symbolics(model: KinematicsModel, cfg: FormulationConfig, engine: Gene
         D_z = D @ V
         lambdas = lam
         Lambda_to = 1.0 - _prod([lam[i] for i in range(lam.shape[0])])
-        margin = _min([lam[i] for i in range(lam.shape[0])])
+        margin = ca.mmin(lam)
         grad = grad + cfg.k_to * dL[0, [6 + j for j in act_j]].T
         f = f + cfg.k_to * Lambda_to
         order_ok = _order_holds(P, legs, order, up)
@@ -262,7 +262,7 @@ def build_symbolics(model: KinematicsModel, cfg: FormulationConfig, engine: Gene
             dd = ca.dot(d, d)
             on = ca.logic_and(deficit > 0.0, dd > _TINY)
             X_to = (cfg.k_to * cfg.null_space_gain * deficit / ca.if_else(on, dd, 1.0)) * d
-            peak = _max([ca.fabs(X_to[i]) for i in range(n_X)])
+            peak = ca.mmax(ca.fabs(X_to))
             X_to = ca.if_else(peak > cfg.null_space_max_rate,
                               X_to * (cfg.null_space_max_rate / peak), X_to)
             X_to = ca.if_else(on, X_to, ca.SX.zeros(n_X))
@@ -280,20 +280,6 @@ def _prod(xs: list[ca.SX]) -> ca.SX:
     out = ca.SX(1.0)
     for x in xs:
         out = out * x
-    return out
-
-
-def _min(xs: list[ca.SX]) -> ca.SX:
-    out = xs[0]
-    for x in xs[1:]:
-        out = ca.fmin(out, x)
-    return out
-
-
-def _max(xs: list[ca.SX]) -> ca.SX:
-    out = xs[0]
-    for x in xs[1:]:
-        out = ca.fmax(out, x)
     return out
 
 
@@ -397,12 +383,8 @@ class GeneratedStep:
     def _order_now(self, qj: np.ndarray, R: np.ndarray) -> tuple[int, ...] | None:
         if len(self.legs) < 3:
             return None
-        P, _, up = self.engine.support_points(qj, R)
-        n_up = float(np.linalg.norm(up))
-        P_c = P[list(self.legs)]
-        if not (np.all(np.isfinite(P_c)) and math.isfinite(n_up) and n_up > 1e-12):
-            return None
-        return tuple(int(i) for i in checked_support_order(P_c, up / n_up))
+        order = self.engine.support_order(qj, R, self.legs)
+        return None if order is None else tuple(int(i) for i in order)
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray] | None:
         """Evaluate at ``inputs`` (``qj, R, ...`` as the function takes them). Returns the

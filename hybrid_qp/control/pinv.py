@@ -203,7 +203,8 @@ class PinvController:
         x_act_prev = pA1.apply(sym.b - sym.A2 @ prev)  # (19)-(20)
         X_prev = ca.vertcat(x_act_prev, X[part.n_a:])
         stats = ca.vertcat(sym.stats[:7], ca.fmin(pA.S.pivot_ratio(), pA1.S.pivot_ratio()))
-        res = [_max_abs(sym.A @ x - sym.b) for x in (X, X_prev)]
+        res = [ca.mmax(ca.fabs(sym.A @ x - sym.b)) if sym.b.numel() else ca.SX(0.0)
+               for x in (X, X_prev)]
         fn = ca.Function(step.tag("pinv", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt, prev],
                          [ca.densify(x) for x in (stats, X, X_prev, ca.vertcat(*res), sym.T_b)])
         return fn, (f"pinv step of {self.model.description.name} {part.mode}/{part.phase} "
@@ -260,13 +261,6 @@ class PinvController:
                           body_twist=T_b @ z[g.command.body], status=status,
                           solver="pinv", fallback=fallback,
                           solve_time=time.perf_counter() - t0, eq_residual=res_v, extras=extras)
-
-
-def _max_abs(v: ca.SX) -> ca.SX:
-    out = ca.SX(0.0)
-    for i in range(v.shape[0]):
-        out = ca.fmax(out, ca.fabs(v[i]))
-    return out
 
 
 register_formulation("pinv", PinvController)

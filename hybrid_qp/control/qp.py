@@ -38,6 +38,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -352,13 +353,9 @@ class QPController:
         st = self.structure(part.mode, part.phase, n_X, n_eq, part.n_d, part.n_a, steps)
         H, c, C, h, lb, ub = st.fn(qp_parameters(st.slack, sym, steps, self.rows, ctx, part))
         g.meta = _RowNames.build(self.model, sys, steps, st)
-        # the active-bound test's thresholds of the named bounds, computed in the function;
-        # |b| capped at 1e300 so that an infinite bound keeps an infinite threshold (which no
-        # finite X reaches) instead of inf - inf; finite bounds are unaffected
+        # the active-bound test's thresholds of the named bounds, computed in the function
         idx = [int(i) for i in g.meta.bound_idx]
-        hi, lo = ub[idx], lb[idx]
-        bands = ca.horzcat(hi - ACTIVE_TOL * ca.fmax(1.0, ca.fmin(ca.fabs(hi), 1e300)),
-                           lo + ACTIVE_TOL * ca.fmax(1.0, ca.fmin(ca.fabs(lo), 1e300)))
+        bands = active_bands(lb[idx], ub[idx], ca)
         fn = ca.Function(g.tag("qp", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt],
                          [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A,
                                                   sym.T_b, bands)])
@@ -480,6 +477,17 @@ class GeneratedQP:
     bands: np.ndarray
 
 
+def active_bands(lb: Any, ub: Any, m: Any = np) -> Any:
+    """(k, 2) active-bound thresholds ``(ub - tol max(1, |ub|), lb + tol max(1, |lb|))``,
+    ``tol = ACTIVE_TOL``, of bounds ``lb, ub`` (k,): numpy arrays (``m = numpy``) or CasADi
+    expressions (``m = casadi``, inside a generated step). ``|b|`` is capped at 1e300, so that
+    an infinite bound keeps an infinite threshold, which no finite X reaches, instead of
+    ``inf - inf``; a finite bound is unaffected."""
+    hi = ub - ACTIVE_TOL * m.fmax(1.0, m.fmin(m.fabs(ub), 1e300))
+    lo = lb + ACTIVE_TOL * m.fmax(1.0, m.fmin(m.fabs(lb), 1e300))
+    return ca.horzcat(hi, lo) if m is ca else np.column_stack([hi, lo])
+
+
 @dataclass
 class _RowNames:
     """Names of a built QP's bounds and inequality rows, and the active-set test on them.
@@ -524,14 +532,9 @@ class _RowNames:
             i = self.bound_idx
             Xi = X[i]
             if bands is None:
-                hi, lo = prob.ub[i], prob.lb[i]
-                fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
-                hi, lo = np.where(fin_hi, hi, 0.0), np.where(fin_lo, lo, 0.0)  # no inf - inf
-                up = fin_hi & (Xi >= hi - tol * np.maximum(1.0, np.abs(hi)))
-                down = ~up & fin_lo & (Xi <= lo + tol * np.maximum(1.0, np.abs(lo)))
-            else:
-                up = Xi >= bands[:, 0]
-                down = ~up & (Xi <= bands[:, 1])
+                bands = active_bands(prob.lb[i], prob.ub[i])
+            up = Xi >= bands[:, 0]
+            down = ~up & (Xi <= bands[:, 1])
             for k in np.flatnonzero(up | down):
                 out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
         if prob.G is not None and prob.h is not None and x is not None:

@@ -185,16 +185,27 @@ class GeneratedEngine:
             self._tip[key] = fn
         return fn
 
+    def support_order(self, qj: np.ndarray, R_world_B: np.ndarray, legs: Sequence[int]
+                      ) -> np.ndarray | None:
+        """Counter-clockwise order (:func:`hybrid_qp.stability.support_order`'s arithmetic)
+        of the leg-end origins of ``legs`` (checked model leg indices, three or more) about
+        the world vertical; None when the points or ``up`` are not finite or ``up`` is 0
+        (the Pinocchio path then raises the documented error)."""
+        P, _, up = self.support_points(qj, R_world_B)
+        P_c = P[list(legs)]
+        n_up = float(np.linalg.norm(up))
+        if not (np.all(np.isfinite(P_c)) and np.isfinite(n_up) and n_up > 1e-12):
+            return None
+        return checked_support_order(P_c, up / n_up)
+
     def stability_rates(self, qj: np.ndarray, R_world_B: np.ndarray,
                         contact_legs: Sequence[int]) -> StabilityRates:
         """As :func:`hybrid_qp.stability.stability_rates` (same validation and errors)."""
         legs = tuple(check_contact_legs(self.model, contact_legs))
-        P, c, up = self.support_points(qj, R_world_B)
-        P_c = P[list(legs)]
-        n_up = float(np.linalg.norm(up))
-        if not (np.all(np.isfinite(P_c)) and np.isfinite(n_up) and n_up > 1e-12):
+        order = self.support_order(qj, R_world_B, legs)
+        if order is None:
             return stability_rates(self.model, qj, R_world_B, contact_legs)  # raises
-        order = checked_support_order(P_c, up / n_up)
+        up = self.support_points(qj, R_world_B)[2]
         lam, D, dL = self._tip_function(legs, tuple(int(i) for i in order))(qj, up)
         lam = lam[:, 0].copy()
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(D))):
