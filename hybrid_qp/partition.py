@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -288,6 +289,17 @@ class PartitionedSystem:
         return cls(part=part, M=M, T_b=T_b, joints=joints, legs=legs, comp=comp)
 
     @classmethod
+    def deferred(cls, part: PhasePartition,
+                 evaluate: Callable[[], tuple[np.ndarray, np.ndarray]], joints: np.ndarray,
+                 legs: tuple[str, ...]) -> PartitionedSystem:
+        """A system whose ``(M, T_b)`` come from ``evaluate()`` on first read of either.
+
+        For an engine whose compiled control step computes its own kinematics: a step that
+        never reads ``M`` (or ``A``, ``B``, ``T_b``...) never pays for it.
+        """
+        return _DeferredSystem(part, evaluate, joints, legs)
+
+    @classmethod
     def build(cls, model: KinematicsModel, part: PhasePartition, qj: np.ndarray,
               R_world_B: np.ndarray) -> PartitionedSystem:
         """Assemble (10) at joint vector ``qj`` and body attitude ``R_world_B`` (Pinocchio)."""
@@ -299,6 +311,23 @@ class PartitionedSystem:
     def residual(self, X: np.ndarray, Y: np.ndarray) -> float:
         """``max |A X - B Y|`` (the equality residual of eq. 11)."""
         return float(np.max(np.abs(self.A @ X - self.B @ Y))) if len(X) else 0.0
+
+
+class _DeferredSystem(PartitionedSystem):
+    """:meth:`PartitionedSystem.deferred`: ``M`` and ``T_b`` evaluated on first read."""
+
+    def __init__(self, part: PhasePartition,
+                 evaluate: Callable[[], tuple[np.ndarray, np.ndarray]], joints: np.ndarray,
+                 legs: tuple[str, ...]) -> None:
+        self.part, self.joints, self.legs = part, joints, legs
+        self._evaluate = evaluate
+
+    def __getattr__(self, name: str) -> Any:
+        # called only when the attribute is not set yet: M and T_b before the first read
+        if name in ("M", "T_b"):
+            self.M, self.T_b = self._evaluate()
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
 
 class Partitions:

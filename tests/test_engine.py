@@ -147,6 +147,31 @@ def test_state_cache_is_keyed_by_state(silo4_model, silo4_gen):
             assert _max_diff(silo4_gen.system(part, q, R).M, ref.M) < TOL
 
 
+def test_system_is_evaluated_on_first_read_at_the_state_it_was_asked_for(silo4_model,
+                                                                        silo4_gen):
+    """The generated engine's system defers its kinematics (a compiled control step never
+    reads it) and evaluates it at the state of the call, even when the caller's arrays
+    changed in between or the engine evaluated another state since."""
+    (q1, R1), (q2, R2) = list(_states(silo4_model, 2, seed=22))
+    part = resolve_partitions("default", "silo4", silo4_model).get("walking", "leg3")
+    calls = []
+    inner = silo4_gen._kin
+    silo4_gen._kin = lambda *a: calls.append(1) or inner(*a)
+    try:
+        qa, Ra = q1.copy(), R1.copy()
+        sys_a = silo4_gen.system(part, qa, Ra)
+        assert calls == []  # nothing evaluated yet
+        qa[:], Ra[:] = q2, R2  # the caller reuses its buffers
+        silo4_gen.support_points(q2, R2)  # the engine's memo now holds another state
+        ref = PartitionedSystem.build(silo4_model, part, q1, R1)
+        assert _max_diff(sys_a.A, ref.A) < TOL and _max_diff(sys_a.T_b, ref.T_b) < TOL
+        assert _max_diff(sys_a.M, ref.M) < TOL and len(calls) == 2  # q2, then q1 once
+    finally:
+        silo4_gen._kin = inner
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        sys_a.nope  # noqa: B018
+
+
 @pytest.mark.parametrize("name", ["paper_pinv", "qp_qpsolvers_daqp", "qp_tipover_daqp"])
 def test_controller_steps_equal_between_engines(silo4_model, name):
     """Every mode/phase: the same step from both engines (the QP to the solver's rounding)."""

@@ -129,9 +129,17 @@ class GeneratedEngine:
 
     def system(self, part: PhasePartition, qj: np.ndarray,
                R_world_B: np.ndarray) -> PartitionedSystem:
-        """Eq. (10) at ``(qj, R_world_B)`` (as :meth:`PartitionedSystem.build`)."""
-        M, T_b = self._evaluate(qj, R_world_B)[:2]
-        return PartitionedSystem.from_matrix(part, M, T_b, self.joints, self.legs)
+        """Eq. (10) at ``(qj, R_world_B)`` (as :meth:`PartitionedSystem.build`), evaluated
+        when first read (a compiled control step computes its own kinematics and reads it
+        only on the fallback path)."""
+        qj = np.array(qj, dtype=float)  # copies: the caller may reuse its arrays
+        R = np.array(R_world_B, dtype=float)
+
+        def evaluate() -> tuple[np.ndarray, np.ndarray]:
+            M, T_b = self._evaluate(qj, R)[:2]
+            return M, T_b
+
+        return PartitionedSystem.deferred(part, evaluate, self.joints, self.legs)
 
     def support_points(self, qj: np.ndarray, R_world_B: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
