@@ -20,6 +20,13 @@ so that ``F_i H_i = I_6`` and ``J_i = -H_i G_i``. Stacking the legs gives (6):
 form (9) is (8) applied to an arm: ``u_ak' = H_k u_b' + J_k q_k'``; ``H_k = I_6`` only when
 the arm-end frame coincides with B, as the paper notes.
 
+Arm rows of the partitioned system (10). An arm-end twist is a quantity expressed
+**world-aligned at the arm end** (Pinocchio ``LOCAL_WORLD_ALIGNED``: the velocity of the
+arm-end origin and the angular velocity, both in world axes), the natural coordinates for
+"hold a pose in the world": ``u_ak^W = Ad_R u_ak'`` with ``Ad_R = blockdiag(R_W_Ak, R_W_Ak)``.
+Eq. (9) in those coordinates is ``u_ak^W = H_k^W u_b' + J_k^W q_k'`` with ``H_k^W = Ad_R H_k``,
+``J_k^W = Ad_R J_k`` (:func:`arm_rows`).
+
 Here ``q_i`` are the **chain** joints of limb i (every joint but the wheel spin, which does
 not move the leg-end frame; its effect is the rolling component ``u_ei'[0] = r theta_i'``).
 ``q`` stacks the legs' chain joints in leg order; :class:`Composite` says which entries of
@@ -42,6 +49,8 @@ __all__ = [
     "composite",
     "limb_end_form",
     "arm_end_form",
+    "ArmRows",
+    "arm_rows",
 ]
 
 
@@ -155,3 +164,43 @@ def arm_end_form(model: KinematicsModel, arm: int | str | LimbIndex,
     """Eq. (9) for one arm: ``u_ak' = H_k u_b' + J_k q_k'``; returns ``(H_k, J_k)``."""
     e = leg_equation(model, arm, qj)
     return e.H, e.J
+
+
+@dataclass(frozen=True)
+class ArmRows:
+    """Eq. (9) of every arm, world-aligned at the arm end: ``u_a^W = H u_b' + J q_a'``.
+
+    Attributes:
+        H: (6m, 6) ``H_k^W = Ad_R H_k`` stacked over the arms (body twist in B -> arm-end
+            twist in world axes).
+        J: (6m, n_qa) ``blockdiag(J_k^W)`` over the arms' chain joints.
+        joints: (n_qa,) indices into the model's joint vector of the columns of J.
+        arms: The arm names, in block order.
+    """
+
+    H: np.ndarray
+    J: np.ndarray
+    joints: np.ndarray
+    arms: tuple[str, ...]
+
+
+def arm_rows(model: KinematicsModel, qj: np.ndarray, R_world_B: np.ndarray) -> ArmRows:
+    """Eq. (9) of every arm of ``model`` at ``qj`` and body attitude ``R_world_B`` (3, 3),
+    arm-end twists world-aligned at the arm end (module docstring)."""
+    arms = model.arms
+    nq = sum(len(li.chain) for li in arms)
+    H = np.zeros((6 * len(arms), 6))
+    J = np.zeros((6 * len(arms), nq))
+    c = 0
+    for k, li in enumerate(arms):
+        H_k, J_k = arm_end_form(model, li, qj)
+        R = np.asarray(R_world_B, dtype=float) @ model.T_B_E(model.limbs.index(li), qj).rotation
+        Ad = np.zeros((6, 6))
+        Ad[:3, :3] = R
+        Ad[3:, 3:] = R
+        n = len(li.chain)
+        H[6 * k:6 * k + 6] = Ad @ H_k
+        J[6 * k:6 * k + 6, c:c + n] = Ad @ J_k
+        c += n
+    joints = np.array([j for li in arms for j in li.chain], dtype=int)
+    return ArmRows(H=H, J=J, joints=joints, arms=tuple(li.limb.name for li in arms))

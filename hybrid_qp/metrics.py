@@ -46,6 +46,11 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   per joint of the time series, the rows where it was saturated (passive and locked joints
   are never commanded, so 0). None when the run did not log these columns. The
   position-limit keys (``limit_violation_steps`` ...) are the plant's position clamps.
+* **Arm-end task** (:func:`arm_metrics`, runs with an ``[arm_task]`` only). From the
+  ``arm_err:{arm}`` / ``arm_rot_err:{arm}`` columns (position and rotation error of the
+  arm end to its task, :mod:`hybrid_qp.sim.arm_task`): ``arm_end_error_max_m`` and
+  ``arm_end_error_rms_m`` over every row of every tasked arm, ``arm_end_rot_error_max_rad``,
+  and ``arm_end_error_per_arm``. The arm joints' limits are in the position-limit keys.
 * **Real-time factor.** Simulated time over ``run.json["wall_time"]``; for an interrupted
   run without ``wall_time``, over the sum of ``step_time`` (key
   ``real_time_factor_basis`` says which).
@@ -101,6 +106,7 @@ from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 __all__ = [
     "SLACK_USE_TOL",
     "Cycle",
+    "arm_metrics",
     "compute_metrics",
     "physics_metrics",
     "write_metrics",
@@ -390,6 +396,37 @@ def _rate_saturation(run: RunData) -> dict[str, Any]:
             "rate_violation_steps_per_joint": per_joint}
 
 
+def arm_metrics(run: RunData) -> dict[str, Any]:
+    """Arm-end task errors (``arm_err:<arm>``, ``arm_rot_err:<arm>`` columns) over every
+    tasked arm and row: ``arm_end_error_max_m``, ``arm_end_error_rms_m``,
+    ``arm_end_rot_error_max_rad`` and per arm; empty (the keys absent, the validity check
+    skipped) when no arm has a task."""
+    per: dict[str, dict[str, float | None]] = {}
+    errs, rots = [], []
+    for name in sorted(run.extra):
+        if not name.startswith("arm_err:"):
+            continue
+        e = _column(run, name)
+        if e is None or not np.isfinite(e).any():
+            continue  # an arm without a task
+        arm = name.split(":", 1)[1]
+        r = _column(run, f"arm_rot_err:{arm}")
+        ef = _finite(e)
+        errs.append(ef)
+        if r is not None:
+            rots.append(_finite(r))
+        per[arm] = {"max_m": float(ef.max()), "rms_m": float(np.sqrt(np.mean(ef ** 2))),
+                    "rot_max_rad": _max(r) if r is not None else None}
+    if not errs:
+        return {}
+    e_all = np.concatenate(errs)
+    r_all = np.concatenate(rots) if rots else np.zeros(0)
+    return {"arm_end_error_max_m": float(e_all.max()),
+            "arm_end_error_rms_m": float(np.sqrt(np.mean(e_all ** 2))),
+            "arm_end_rot_error_max_rad": float(r_all.max()) if r_all.size else None,
+            "arm_end_error_per_arm": per}
+
+
 def compute_metrics(run: RunData) -> dict[str, Any]:
     """All metrics of a run (definitions in the module docstring).
 
@@ -504,6 +541,8 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         m[f"{name}_median_s"] = _pct(x, 50.0)
         m[f"{name}_p99_s"] = _pct(x, 99.0)
         m[f"{name}_max_s"] = _max(x)
+
+    m.update(arm_metrics(run))
 
     # -- validity
     m.update(validity_metrics(run))

@@ -2,7 +2,9 @@
 
 The composite equation (6) is rewritten over one vector of named quantity rates
 
-    z = (xi_b, u_e', q')      M z = 0,   M = [I T_b(phi), -F, -G]      (6l x n_z)
+    z = (xi_b, u_e', u_a', q', q_a')      M z = 0,
+    M = [[I T_b(phi), -F,  0, -G,  0 ],        (6l rows: the legs, eq. 6)
+         [H^W T_b,     0, -I,  0, J^W]]        (6m rows: the arms, eq. 9)
 
 * ``xi_b = (x', y', z', roll', pitch', yaw')``: the body position rate in the **world**
   frame and the **Euler-angle rates** (``R = Rz(yaw) Ry(pitch) Rx(roll)``); names
@@ -10,8 +12,13 @@ The composite equation (6) is rewritten over one vector of named quantity rates
   ``T_b = blockdiag(R^T, E_B(roll, pitch))`` and ``w_B = E_B phi'`` (the reading note on
   eq. 4: Euler rates equal the angular velocity only instantaneously, so convert explicitly).
 * ``u_ei'``: leg-end twist components in E_i, names ``<leg>.end.vx ... <leg>.end.wz``.
-* ``q'``: chain joint rates, names ``<leg>.<joint>`` (the wheel spin is not a column: it is
-  ``<leg>.end.vx / r``).
+* ``u_ak'``: arm-end twist components, **world-aligned at the arm end** (velocity of the
+  arm-end origin and angular velocity, both in world axes; :func:`hybrid_qp.kinematics.
+  arm_rows`), names ``<arm>.end.vx ... <arm>.end.wz``.
+* ``q'``: the legs' chain joint rates, names ``<leg>.<joint>`` (the wheel spin is not a
+  column: it is ``<leg>.end.vx / r``); ``q_a'``: the arms' joint rates, ``<arm>.<joint>``.
+
+Units: [m/s] and [rad/s] (prismatic joints [m/s]).
 
 A partition assigns every name to exactly one of the paper's four sets: actuated X_act,
 unknown X_unk, desired Y_des, known Y_kno. Then with ``X = (X_act, X_unk)``,
@@ -36,6 +43,16 @@ unphased partition). A mode whose phases name swing legs but not ``none`` gets p
 matching nothing): the all-feet-down shift of a gait needs it. A simulation checks, before it
 starts, that the file has a partition for every mode/phase its gait can reach
 (:meth:`Partitions.require`).
+
+Arms. A pattern whose limb part (before the first ``.``) is a glob (``*.end.vx``,
+``*.shoulder``) matches **leg** quantities only; arm quantities are named through the arm's
+name (``arm.end.*``, ``arm.j?``, ``arm.elbow``; note that ``arm.*`` matches ``arm.end.vx``
+too, as ``leg1.*`` matches ``leg1.end.vx``), so that a file written for the legs keeps its
+meaning on a robot with an arm. ``rest`` takes leg and body quantities only. An arm
+quantity that no pattern names gets the stated default: the arm is carried rigidly, its
+joints **known** at rate 0 (held), its end twist **unknown** (estimated by eq. 9). A
+typical arm task with joints ``j1 .. j6``: ``actuated += ["arm.j?"]``, ``desired +=
+["arm.end.*"]`` (hold or follow a pose in the world, :mod:`hybrid_qp.sim.reference`).
 """
 
 from __future__ import annotations
@@ -52,7 +69,7 @@ import pinocchio as pin
 
 from hybrid_qp.config import MAX_NAME_LENGTH, Fields, read_toml
 from hybrid_qp.exceptions import PartitionError
-from hybrid_qp.kinematics import Composite, composite
+from hybrid_qp.kinematics import Composite, arm_rows, composite
 from hybrid_qp.robot.model import KinematicsModel
 
 __all__ = [
@@ -68,6 +85,7 @@ __all__ = [
     "end_quantity",
     "joint_quantity",
     "quantity_names",
+    "arm_quantities",
     "euler_rate_matrix",
     "body_rate_transform",
     "load_partitions",
@@ -101,13 +119,22 @@ BODY_QUANTITIES = tuple(body_quantity(c) for c in BODY_COORDS)
 
 
 def quantity_names(model: KinematicsModel) -> list[str]:
-    """Names of the entries of ``z`` in order: body (6), leg-ends (6 per leg), chain joints."""
+    """Names of the entries of ``z`` in order: body (6), leg-ends (6 per leg), arm-ends (6
+    per arm), the legs' chain joints, the arms' chain joints."""
     names = list(BODY_QUANTITIES)
-    for li in model.legs:
+    for li in [*model.legs, *model.arms]:
         names += [end_quantity(li.limb.name, c) for c in END_COMPONENTS]
-    for li in model.legs:
+    for li in [*model.legs, *model.arms]:
         names += [joint_quantity(li.limb.name, model.joints[k].name) for k in li.chain]
     return names
+
+
+def arm_quantities(model: KinematicsModel) -> tuple[list[str], list[str]]:
+    """``(arm-end twist names, arm joint names)`` of every arm (module docstring)."""
+    ends = [end_quantity(li.limb.name, c) for li in model.arms for c in END_COMPONENTS]
+    joints = [joint_quantity(li.limb.name, model.joints[k].name)
+              for li in model.arms for k in li.chain]
+    return ends, joints
 
 
 @dataclass(frozen=True)
@@ -116,11 +143,13 @@ class ZSlices:
 
     Attributes:
         n_legs: Number of legs (leg-end blocks of 6, in ``model.legs`` order).
-        n_joints: Number of chain joints (the columns of G).
+        n_joints: Number of chain joint columns (legs' then arms', ``PartitionedSystem.joints``).
+        n_arms: Number of arms (arm-end blocks of 6 after the legs', ``model.arms`` order).
     """
 
     n_legs: int
     n_joints: int
+    n_arms: int = 0
 
     @property
     def body(self) -> slice:
@@ -136,10 +165,15 @@ class ZSlices:
         """Index of one leg-end component (one of :data:`END_COMPONENTS`)."""
         return self.end(leg).start + END_COMPONENTS.index(component)
 
+    def arm_end(self, arm: int) -> slice:
+        """The world-aligned twist of arm-end ``arm`` (index into ``model.arms``) (6)."""
+        start = 6 + 6 * (self.n_legs + arm)
+        return slice(start, start + 6)
+
     @property
     def joints(self) -> slice:
-        """The chain joint rates ``q'`` (n_joints, in ``Composite.joints`` order)."""
-        start = 6 + 6 * self.n_legs
+        """The chain joint rates ``(q', q_a')`` (n_joints, ``PartitionedSystem.joints`` order)."""
+        start = 6 + 6 * (self.n_legs + self.n_arms)
         return slice(start, start + self.n_joints)
 
 
@@ -222,14 +256,15 @@ class PartitionedSystem:
 
     Attributes:
         part: The phase partition.
-        M: (6l, n_z) coefficient matrix of ``M z = 0``.
+        M: (6l + 6m, n_z) coefficient matrix of ``M z = 0`` (legs' rows, then arms').
         A1, A2, B1, B2: The blocks of (10).
         T_b: (6, 6) body rate transform at this attitude.
-        joints: (n_q,) indices into the model's joint vector of the chain-joint columns of
-            ``M`` (``Composite.joints``).
+        joints: (n_q + n_qa,) indices into the model's joint vector of the chain-joint
+            columns of ``M`` (``Composite.joints``, then ``ArmRows.joints``).
         legs: The leg names, in block order.
         comp: The composite equation (6) it came from, when the engine made one (the
             Pinocchio engine does; the generated one returns ``M`` only).
+        arms: The arm names, in block order (after the legs).
     """
 
     part: PhasePartition
@@ -238,6 +273,7 @@ class PartitionedSystem:
     joints: np.ndarray
     legs: tuple[str, ...]
     comp: Composite | None = None
+    arms: tuple[str, ...] = ()
 
     # the blocks of (10), sliced from M on first use (a compiled control step reads none)
     @cached_property
@@ -264,7 +300,7 @@ class PartitionedSystem:
     @cached_property
     def z_slices(self) -> ZSlices:
         """The layout of ``z`` for this system."""
-        return ZSlices(len(self.legs), len(self.joints))
+        return ZSlices(len(self.legs), len(self.joints), len(self.arms))
 
     def joints_of(self, z_idx: np.ndarray) -> np.ndarray:
         """Model joint indices of the joint quantities ``z_idx`` (indices into ``z``)."""
@@ -283,9 +319,11 @@ class PartitionedSystem:
     @classmethod
     def from_matrix(cls, part: PhasePartition, M: np.ndarray, T_b: np.ndarray,
                     joints: np.ndarray, legs: tuple[str, ...],
-                    comp: Composite | None = None) -> PartitionedSystem:
-        """Partition ``M`` (6l, n_z) by ``part`` (``A_k = M[:, set_k]``, ``B_k = -M[:, set_k]``)."""
-        return cls(part=part, M=M, T_b=T_b, joints=joints, legs=legs, comp=comp)
+                    comp: Composite | None = None,
+                    arms: tuple[str, ...] = ()) -> PartitionedSystem:
+        """Partition ``M`` (6l + 6m, n_z) by ``part`` (``A_k = M[:, set_k]``,
+        ``B_k = -M[:, set_k]``)."""
+        return cls(part=part, M=M, T_b=T_b, joints=joints, legs=legs, comp=comp, arms=arms)
 
     @classmethod
     def build(cls, model: KinematicsModel, part: PhasePartition, qj: np.ndarray,
@@ -294,7 +332,14 @@ class PartitionedSystem:
         comp = composite(model, qj)
         T_b = body_rate_transform(R_world_B)
         M = np.hstack([comp.I @ T_b, -comp.F, -comp.G])
-        return cls.from_matrix(part, M, T_b, comp.joints, comp.legs, comp)
+        if not model.arms:
+            return cls.from_matrix(part, M, T_b, comp.joints, comp.legs, comp)
+        ar = arm_rows(model, qj, R_world_B)
+        nl, na, nq, nqa = 6 * len(comp.legs), 6 * len(ar.arms), comp.G.shape[1], ar.J.shape[1]
+        M = np.block([[comp.I @ T_b, -comp.F, np.zeros((nl, na)), -comp.G, np.zeros((nl, nqa))],
+                      [ar.H @ T_b, np.zeros((na, nl)), -np.eye(na), np.zeros((na, nq)), ar.J]])
+        return cls.from_matrix(part, M, T_b, np.concatenate([comp.joints, ar.joints]),
+                               comp.legs, comp, ar.arms)
 
     def residual(self, X: np.ndarray, Y: np.ndarray) -> float:
         """``max |A X - B Y|`` (the equality residual of eq. 11)."""
@@ -343,8 +388,13 @@ class Partitions:
         return iter(self.phases.values())
 
 
+def _glob_limb(pattern: str) -> bool:
+    """Whether the limb part of ``pattern`` (before the first ``.``) is a glob."""
+    return any(ch in pattern.split(".", 1)[0] for ch in "*?[")
+
+
 def _expand(patterns: list[str], names: list[str], swing: str | None, stance: list[str],
-            f: Fields, key: str) -> list[int]:
+            f: Fields, key: str, arm_names: frozenset[str] = frozenset()) -> list[int]:
     out: list[int] = []
     for k, pat in enumerate(patterns):
         if "{swing}" in pat and swing is None:
@@ -352,10 +402,14 @@ def _expand(patterns: list[str], names: list[str], swing: str | None, stance: li
         concrete = [pat.replace("{swing}", swing or "")] if "{stance}" not in pat else \
             [pat.replace("{stance}", s).replace("{swing}", swing or "") for s in stance]
         for c in concrete:
-            hits = [i for i, n in enumerate(names) if fnmatch.fnmatchcase(n, c)]
+            glob = _glob_limb(c)  # a glob limb part names legs only (module docstring)
+            hits = [i for i, n in enumerate(names) if fnmatch.fnmatchcase(n, c)
+                    and not (glob and n in arm_names)]
             if not hits:
                 raise f.fail(f"{key}[{k}]", f"pattern {pat!r} matches no quantity (expanded "
-                             f"{c!r}); quantities look like body.x, leg1.end.vz, leg1.hip", pat)
+                             f"{c!r}); quantities look like body.x, leg1.end.vz, leg1.hip"
+                             + (", arm.end.wz, arm.<joint> (an arm by its name)"
+                                if arm_names else ""), pat)
             out += hits
     return out
 
@@ -376,7 +430,9 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
     names = quantity_names(model)
     legs = [li.limb.name for li in model.legs]
     joint_role = {joint_quantity(li.limb.name, model.joints[k].name): model.joints[k].role
-                  for li in model.legs for k in li.chain}
+                  for li in [*model.legs, *model.arms] for k in li.chain}
+    arm_ends, arm_joints = arm_quantities(model)
+    arm_names = frozenset(arm_ends + arm_joints)
     phases: dict[tuple[str, str], PhasePartition] = {}
     if not modes.data:
         raise root.fail("modes", "no modes defined", {})
@@ -415,7 +471,7 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
             for s in SETS:
                 if raw[s] == "rest":
                     continue
-                idx = _expand(raw[s], names, swing, stance, mf, s)
+                idx = _expand(raw[s], names, swing, stance, mf, s, arm_names)
                 for i in idx:
                     if i in owner:
                         where = "twice in " + s if owner[i] == s else f"in both {owner[i]} and {s}"
@@ -423,8 +479,16 @@ def parse_partitions(data: dict[str, Any], model: KinematicsModel,
                                       names[i])
                     owner[i] = s
                 sets[s] = idx
+            default = {i: ("unknown" if n in arm_ends else "known")  # an arm no pattern
+                       for i, n in enumerate(names)                 # names (docstring)
+                       if n in arm_names and i not in owner}
             for s in rest_sets:
-                sets[s] = [i for i in range(len(names)) if i not in owner]
+                sets[s] = [i for i in range(len(names))
+                           if (i not in owner and i not in default) or default.get(i) == s]
+            for i, s in default.items():
+                if s not in rest_sets:
+                    sets.setdefault(s, []).append(i)
+                owner[i] = s
             missing = [names[i] for i in range(len(names))
                        if i not in owner and not rest_sets]
             if missing:

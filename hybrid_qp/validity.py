@@ -39,6 +39,8 @@ class ValidityThresholds:
         rate_violations: Most steps with a joint rate beyond its velocity limit.
         limit_violations: Most steps with a joint commanded beyond its position limit.
         tip_over_events: Most tip-over events (margin < 0) in a run that was not stopped.
+        arm_end_error_m: Largest arm-end position error of a tasked arm [m] (a run without
+            an arm task does not log it: not checked).
     """
 
     penetration_m: float = 0.002
@@ -51,6 +53,7 @@ class ValidityThresholds:
     rate_violations: int = 0
     limit_violations: int = 0
     tip_over_events: int = 0
+    arm_end_error_m: float = 0.01
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -58,11 +61,17 @@ class ValidityThresholds:
 
 @dataclass(frozen=True)
 class Check:
-    """One validity check: ``metrics[metric] <= thresholds.<limit>``."""
+    """One validity check: ``metrics[metric] <= thresholds.<limit>``.
+
+    ``applies_if_present``: the check belongs to a kind of run only (the arm-end error: runs
+    with an arm task); a metrics dict without the key at all skips it (neither held nor
+    listed in ``not_checked``); a key present with None is not checked, as for the others.
+    """
 
     name: str
     metric: str
     limit: str
+    applies_if_present: bool = False
 
 
 #: The checks of :func:`verdict`, in report order.
@@ -75,6 +84,7 @@ CHECKS: tuple[Check, ...] = (
     Check("rate_violations", "rate_violation_steps", "rate_violations"),
     Check("limit_violations", "limit_violation_steps", "limit_violations"),
     Check("tip_over_events", "tip_over_events", "tip_over_events"),
+    Check("arm_end_error", "arm_end_error_max_m", "arm_end_error_m", applies_if_present=True),
 )
 
 
@@ -98,6 +108,8 @@ def verdict(metrics: dict[str, Any], thresholds: ValidityThresholds) -> Verdict:
     violations: list[dict[str, Any]] = []
     not_checked: list[str] = []
     for c in CHECKS:
+        if c.applies_if_present and c.metric not in metrics:
+            continue
         value = metrics.get(c.metric)
         limit = getattr(thresholds, c.limit)
         if not isinstance(value, (int, float)) or isinstance(value, bool) \

@@ -207,7 +207,8 @@ CASES: dict[str, Case] = {
     "scenarios/unknown_stuck_joint": Case(S, "faults.stuck_joint.joint",
                                           ("unknown joint 'leg3/toe' of robot 'silo4'",),
                                           '"leg3/toe"', '"leg3/knee"'),
-    "scenarios/unknown_robot": Case(S, "robot", ("unknown robot 'silo5'", "rover, silo4"),
+    "scenarios/unknown_robot": Case(S, "robot", ("unknown robot 'silo5'",
+                                                 "mobile_manipulator, rover, silo4"),
                                     '"silo5"', '"silo4"'),
     "scenarios/deep_nesting": Case(S, None, (), "[" * DEEP + "]" * DEEP, '"deep"'),
     # ---------------------------------------------------------------- partitions

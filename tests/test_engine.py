@@ -25,7 +25,7 @@ from hybrid_qp.engine.compiled import Buffered, compile_function
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import FormulationError, HybridQPError, StabilityError
 from hybrid_qp.experiment import run_experiment
-from hybrid_qp.kinematics import composite
+from hybrid_qp.kinematics import arm_rows, composite
 from hybrid_qp.partition import PartitionedSystem, body_rate_transform
 from hybrid_qp.sim.runner import resolve_partitions
 from hybrid_qp.stability import stability_rates
@@ -78,7 +78,13 @@ def test_matrix_equals_pinocchio_rover(rover_model):
         M, T_b = gen.matrix(qj, R)
         comp = composite(rover_model, qj)
         T_ref = body_rate_transform(R)
-        M_ref = np.hstack([comp.I @ T_ref, -comp.F, -comp.G])
+        ar = arm_rows(rover_model, qj, R)  # the arm's eq. (9) rows, world-aligned
+        nl, na = comp.F.shape[0], ar.H.shape[0]
+        nq, nqa = comp.G.shape[1], ar.J.shape[1]
+        M_ref = np.block([
+            [comp.I @ T_ref, -comp.F, np.zeros((nl, na)), -comp.G, np.zeros((nl, nqa))],
+            [ar.H @ T_ref, np.zeros((na, nl)), -np.eye(na), np.zeros((na, nq)), ar.J]])
+        assert M.shape == M_ref.shape == (6 * 7, 6 + 6 * 7 + nq + 3)
         assert _max_diff(M, M_ref) < TOL and _max_diff(T_b, T_ref) < TOL
         P, c, up = gen.support_points(qj, R)
         assert _max_diff(c, rover_model.com(qj)) < TOL

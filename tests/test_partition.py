@@ -61,8 +61,12 @@ def test_z_slices_and_name_functions_agree_with_quantity_names(robot, request):
     for k, leg in enumerate(legs):
         assert names[zs.end(k)] == [end_quantity(leg, c) for c in END_COMPONENTS]
         assert names[zs.end_component(k, "wz")] == end_quantity(leg, "wz")
-    chain = [joint_quantity(li.limb.name, m.joints[k].name) for li in m.legs for k in li.chain]
+    for a, li in enumerate(m.arms):  # the arms' blocks follow the legs'
+        assert names[zs.arm_end(a)] == [end_quantity(li.limb.name, c) for c in END_COMPONENTS]
+    chain = [joint_quantity(li.limb.name, m.joints[k].name)
+             for li in [*m.legs, *m.arms] for k in li.chain]
     assert names[zs.joints] == chain and zs.joints.stop == len(names) == sys.M.shape[1]
+    assert sys.M.shape[0] == 6 * (len(m.legs) + len(m.arms))
     # joints_of maps joint quantities back to the model's joint vector
     assert [f"{m.joint_names[j].split('/')[0]}.{m.joints[j].name}"
             for j in sys.joints_of(part.act)] == [names[i] for i in part.act]

@@ -44,10 +44,19 @@ def test_header_expands_per_joint_and_per_leg_blocks() -> None:
     leg_block = [c.name for c in COLUMNS[first:end]]
     assert names[11:11 + 2 * len(leg_block)] == (
         [n.format(leg="left") for n in leg_block] + [n.format(leg="right") for n in leg_block])
-    assert names[-1] == COLUMNS[-1].name.format(leg="right") and len(names) == len(set(names))
+    last_leg = [c for c in COLUMNS if c.per == "leg"][-1]
+    assert names[-1] == last_leg.name.format(leg="right") and len(names) == len(set(names))
+    assert not any(":{arm}" in n or n.startswith("arm_") for n in names)  # no arms, no columns
     assert names.index("clearance:left") < names.index("terrain_z:left") \
         < names.index("clearance:right")
     assert describe_columns().count("\n") == len(COLUMNS) + 1
+
+
+def test_header_expands_per_arm_block_for_every_arm() -> None:
+    names = RunHeader(joints=("a/j1",), legs=("left",), arms=("a", "b")).names()
+    arm_block = [c.name for c in COLUMNS if c.per == "arm"]
+    assert arm_block and names[-2 * len(arm_block):] == (
+        [n.format(arm="a") for n in arm_block] + [n.format(arm="b") for n in arm_block])
 
 
 @pytest.mark.parametrize("precise", [False, True])

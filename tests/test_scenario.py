@@ -38,7 +38,7 @@ def test_an_unknown_robot_names_the_scenario_file_and_field(tmp_path, gait):
     err = info.value
     assert (err.source, err.field, err.value) == (str(path), "robot", "no_such_robot")
     assert str(err) == (f"{path}: robot: unknown robot 'no_such_robot'; shipped robots: "
-                        "rover, silo4")
+                        "mobile_manipulator, rover, silo4")
 
 
 def test_a_robot_path_resolves_against_the_scenario_file(tmp_path):

@@ -3,8 +3,9 @@
 Built from the robot description alone (:mod:`hybrid_qp.robot.symbolic`, not Pinocchio),
 so that the two engines check each other:
 
-* ``kinematics(qj, R) -> (M, T_b, P, com, up)``: the matrix ``M = [I T_b, -F, -G]`` of
-  :class:`hybrid_qp.partition.PartitionedSystem` (6l, n_z), the body rate transform
+* ``kinematics(qj, R) -> (M, T_b, P, com, up)``: the matrix ``M`` of
+  :class:`hybrid_qp.partition.PartitionedSystem` (6l + 6m, n_z; the arms' rows of eq. (9)
+  world-aligned at the arm end, as :func:`hybrid_qp.kinematics.arm_rows`), the body rate transform
   ``T_b`` (6, 6), the leg-end origins ``P`` (l, 3) and the CoM (3,) in B, and
   ``up_B = R^T e_z`` (3,). ``qj`` is the model's joint vector (n_joints,), ``R`` the
   body attitude (3, 3). Roll and pitch for ``T_b`` are read from ``R`` as Pinocchio's
@@ -85,9 +86,13 @@ class GeneratedEngine:
         T_b = ca.SX.zeros(6, 6)
         T_b[:3, :3] = R.T
         T_b[3:, 3:] = _euler_rate_matrix(R)
-        M = ca.SX.zeros(6 * ell, 6 + 6 * ell + n_q)
+        arms = model.arms
+        arm_chains = [list(li.chain) for li in arms]
+        n_qa = sum(len(c) for c in arm_chains)
+        n_e = 6 * (ell + len(arms))
+        M = ca.SX.zeros(n_e, 6 + n_e + n_q + n_qa)
         P = ca.SX.zeros(ell, 3)
-        col = 6 + 6 * ell
+        col = 6 + n_e
         for k, (li, chain) in enumerate(zip(legs, chains)):
             T, F, G, _, _ = limbs[li.limb.name].all(qj[chain] if chain else ca.SX(0, 1))
             rows = slice(6 * k, 6 * k + 6)
@@ -96,15 +101,30 @@ class GeneratedEngine:
             M[rows, col:col + len(chain)] = -G
             col += len(chain)
             P[k, :] = T[:3, 3].T
+        for a, (li, chain) in enumerate(zip(arms, arm_chains)):
+            # eq. (9) world-aligned at the arm end (hybrid_qp.kinematics.arm_rows)
+            T, _, _, H, J = limbs[li.limb.name].all(qj[chain] if chain else ca.SX(0, 1))
+            R_WA = R @ T[:3, :3]
+            Ad = ca.SX.zeros(6, 6)
+            Ad[:3, :3] = R_WA
+            Ad[3:, 3:] = R_WA
+            k = ell + a
+            rows = slice(6 * k, 6 * k + 6)
+            M[rows, :6] = Ad @ H @ T_b
+            M[rows, 6 + 6 * k:12 + 6 * k] = -ca.SX.eye(6)
+            M[rows, col:col + len(chain)] = Ad @ J
+            col += len(chain)
         up = R[2, :].T
         self._qj, self._P, self._com, self._up_sym = qj, P, com, ca.SX.sym("up", 3)
         fn = ca.Function(f"hq_kinematics_{self._tag}", [qj, R],
                          [ca.densify(x) for x in (M, T_b, P, com, up)])
         self.kinematics_sx = fn
         self._kin = Buffered(compile_function(fn, f"kinematics of {d.name}"))
-        self.joints = np.concatenate([np.asarray(c, dtype=int) for c in chains]) if chains \
-            else np.zeros(0, dtype=int)
+        all_chains = chains + arm_chains
+        self.joints = np.concatenate([np.asarray(c, dtype=int) for c in all_chains]) \
+            if all_chains else np.zeros(0, dtype=int)
         self.legs = tuple(li.limb.name for li in legs)
+        self.arms = tuple(li.limb.name for li in arms)
         self._n = n
         self._tip: dict[tuple[tuple[int, ...], tuple[int, ...]], Buffered] = {}
         self._tip_sx: dict[tuple[tuple[int, ...], tuple[int, ...]], ca.Function] = {}
@@ -131,7 +151,8 @@ class GeneratedEngine:
                R_world_B: np.ndarray) -> PartitionedSystem:
         """Eq. (10) at ``(qj, R_world_B)`` (as :meth:`PartitionedSystem.build`)."""
         M, T_b = self._evaluate(qj, R_world_B)[:2]
-        return PartitionedSystem.from_matrix(part, M, T_b, self.joints, self.legs)
+        return PartitionedSystem.from_matrix(part, M, T_b, self.joints, self.legs,
+                                             arms=self.arms)
 
     def support_points(self, qj: np.ndarray, R_world_B: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -3,8 +3,9 @@
 Per-joint columns (``q:{joint}``) repeat for every joint of
 ``KinematicsModel.joint_names``; each run of consecutive per-leg columns
 (``contact:{leg}`` ... ``des_y:{leg}``, then ``clearance:{leg}``, ``terrain_z:{leg}``)
-repeats, as one block, for every leg. A new column is one :class:`Column` line plus the
-:class:`StepRecord` field it reads. Units are SI and radians.
+repeats, as one block, for every leg; the per-arm columns (``arm_x:{arm}`` ...) repeat, as
+one block, for every arm (none for a robot without arms). A new column is one
+:class:`Column` line plus the :class:`StepRecord` field it reads. Units are SI and radians.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ class Column:
         doc: Meaning.
         fmt: Format spec of a float (e.g. ``".6f"``).
         index: Component of a vector field (``base[0]``), or None.
-        per: ``""``, ``"joint"`` (field indexed by joint) or ``"leg"`` (indexed by leg).
+        per: ``""``, ``"joint"`` (field indexed by joint), ``"leg"`` (indexed by leg) or
+            ``"arm"`` (indexed by arm, ``model.arms`` order).
         required: :func:`load_run` rejects a time series without it.
     """
 
@@ -122,14 +124,25 @@ COLUMNS: tuple[Column, ...] = (
     Column("normal_force:{leg}", "normal_force", "float", "N",
            "physics plant: terrain normal force on the leg end (NaN: the kinematic plant)",
            ".4f", per="leg"),
+    Column("arm_x:{arm}", "arm_end", "float", "m", "world arm-end position", ".6f", 0,
+           per="arm"),
+    Column("arm_y:{arm}", "arm_end", "float", "m", "world arm-end position", ".6f", 1,
+           per="arm"),
+    Column("arm_z:{arm}", "arm_end", "float", "m", "world arm-end position", ".6f", 2,
+           per="arm"),
+    Column("arm_err:{arm}", "arm_err", "float", "m",
+           "|p_des - p| of the arm end's task (NaN: the arm has no task)", ".3e", per="arm"),
+    Column("arm_rot_err:{arm}", "arm_rot_err", "float", "rad",
+           "|log3(R_des R^T)| of the arm end's task (NaN: no task)", ".3e", per="arm"),
 )
 
 @dataclass(frozen=True)
 class RunHeader:
-    """What the per-joint and per-leg columns expand over."""
+    """What the per-joint, per-leg and per-arm columns expand over."""
 
     joints: tuple[str, ...]
     legs: tuple[str, ...]
+    arms: tuple[str, ...] = ()
 
     def expand(self) -> list[tuple[Column, str, int | None]]:
         """``(column, csv name, joint or leg index)`` in file order."""
@@ -140,12 +153,13 @@ class RunHeader:
             if c.per == "joint":
                 out += [(c, c.name.format(joint=j), i) for i, j in enumerate(self.joints)]
                 k += 1
-            elif c.per == "leg":
+            elif c.per in ("leg", "arm"):
                 block = []
-                while k < len(COLUMNS) and COLUMNS[k].per == "leg":
+                while k < len(COLUMNS) and COLUMNS[k].per == c.per:
                     block.append(COLUMNS[k])
                     k += 1
-                out += [(b, b.name.format(leg=lg), i) for i, lg in enumerate(self.legs)
+                limbs = self.legs if c.per == "leg" else self.arms
+                out += [(b, b.name.format(**{c.per: lg}), i) for i, lg in enumerate(limbs)
                         for b in block]
             else:
                 out.append((c, c.name, None))
@@ -203,6 +217,10 @@ class StepRecord:
     slip: Sequence[float] | None = field(default=None, kw_only=True)          # (L,) [m/s]
     normal_force: Sequence[float] | None = field(default=None, kw_only=True)  # (L,) [N]
     torque: Sequence[float] | None = field(default=None, kw_only=True)        # (n,) [N m]
+    # the arms (m of them; empty for a robot without arms)
+    arm_end: Sequence[Sequence[float]] = field(default=(), kw_only=True)      # (m, 3) [m]
+    arm_err: Sequence[float] = field(default=(), kw_only=True)                # (m,) [m]
+    arm_rot_err: Sequence[float] = field(default=(), kw_only=True)            # (m,) [rad]
 
 
 def describe_columns() -> str:

@@ -21,12 +21,17 @@ have zero rates and their contact's gap above the map (a wheel's lowest disc poi
 contact the plant has too) as the height error; the swing foot follows the gait's swing
 trajectory; the body follows the gait's body reference. Body roll and pitch are levelled
 (reference 0) when they are desired quantities.
+
+Arms: a tasked arm's end quantities (world-aligned at the arm end) get the task's world
+twist as ``Y'`` and its pose error in W as ``E`` (:mod:`hybrid_qp.sim.arm_task`), at the
+run's clock time (not the path time, which walking re-times); an arm without a task gets
+no reference (its defaults, joints held and end twist unknown, need none).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -39,12 +44,14 @@ from hybrid_qp.partition import (
     end_quantity,
 )
 from hybrid_qp.robot.model import KinematicsModel
+from hybrid_qp.sim.arm_task import ArmTask
 from hybrid_qp.sim.gait import GaitPhase
 from hybrid_qp.sim.path import CirclePath, wrap_angle
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.terrain import Terrain
 
-__all__ = ["ReferenceContext", "leg_end_poses", "build_reference"]
+__all__ = ["ReferenceContext", "leg_end_poses", "arm_end_poses", "arm_task_errors",
+           "build_reference"]
 
 
 @dataclass
@@ -60,6 +67,7 @@ class ReferenceContext:
             ``body.z`` is desired/known): the scenario's, or the robot's nominal one.
         k_lat: Lateral-error steering gain [1/m].
         max_heading_error: Largest wheel heading error fed back [rad].
+        arm_tasks: {arm: its resolved task} (:meth:`ArmTask.resolve`).
     """
 
     path: CirclePath
@@ -69,11 +77,36 @@ class ReferenceContext:
     body_height: float
     k_lat: float = 5.0
     max_heading_error: float = 0.1
+    arm_tasks: dict[str, ArmTask] = field(default_factory=dict)
 
 
 def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
     """World poses of every leg's end frame."""
     return [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.legs]
+
+
+def arm_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
+    """World poses of every arm's end frame (``model.arms`` order)."""
+    return [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.arms]
+
+
+def arm_task_errors(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3,
+                    tasks: dict[str, ArmTask], t: float
+                    ) -> tuple[list[pin.SE3], list[float], list[float]]:
+    """``(arm-end poses in W, |position error| [m], |rotation error| [rad])`` per arm at
+    clock time ``t`` (NaN errors for an arm without a task)."""
+    poses = arm_end_poses(model, qj, T_world_B)
+    ep, er = [], []
+    for li, T in zip(model.arms, poses):
+        task = tasks.get(li.limb.name)
+        if task is None:
+            ep.append(math.nan)
+            er.append(math.nan)
+            continue
+        e, w = task.target(t).errors(T)
+        ep.append(float(np.linalg.norm(e)))
+        er.append(float(np.linalg.norm(w)))
+    return poses, ep, er
 
 
 def _set_leg(rates: dict[str, float], errors: dict[str, float], leg: str, R_WE: np.ndarray,
@@ -89,10 +122,11 @@ def _set_leg(rates: dict[str, float], errors: dict[str, float], leg: str, R_WE: 
 
 def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: ReferenceContext,
                     t: float, T_world_B: pin.SE3, rpy: np.ndarray, qj: np.ndarray,
-                    mode: str, gait: GaitPhase | None) -> tuple[np.ndarray, np.ndarray,
-                                                                dict[str, np.ndarray]]:
+                    mode: str, gait: GaitPhase | None, t_clock: float | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """``(Y_rate, E, desired_points)`` for the partition of ``system``.
 
+    ``t`` is the path time, ``t_clock`` the run's clock (arm tasks; default ``t``).
     ``desired_points`` maps each leg to its desired (2,) point on its side circle (for logs).
     """
     part: PhasePartition = system.part
@@ -166,6 +200,19 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             _set_leg(rates, errors, leg, R, zero, e, zero, zero)
         elif gait is not None and gait.foot_p is not None and gait.foot_v is not None:
             _set_leg(rates, errors, leg, R, gait.foot_v, gait.foot_p - p, zero, zero)
+    if ctx.arm_tasks:
+        tc = t if t_clock is None else t_clock
+        for li, T in zip(model.arms, arm_end_poses(model, qj, T_world_B)):
+            task = ctx.arm_tasks.get(li.limb.name)
+            if task is None:
+                continue
+            target = task.target(tc)
+            e, ew = target.errors(T)
+            comp = np.concatenate([target.velocity, target.angular_velocity])
+            err = np.concatenate([e, ew])
+            for k, c in enumerate(END_COMPONENTS):  # world-aligned (hybrid_qp.partition)
+                rates[end_quantity(li.limb.name, c)] = float(comp[k])
+                errors[end_quantity(li.limb.name, c)] = float(err[k])
     Y_rate = part.vector(rates, "Y")
     E = part.vector(errors, "Y")
     return Y_rate, E, des_pts

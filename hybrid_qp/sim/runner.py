@@ -53,7 +53,13 @@ from hybrid_qp.control.base import Controller, ControlProblem, StepResult
 from hybrid_qp.control.formulation import PARTITION_NAMES, FormulationConfig, load_formulation
 from hybrid_qp.engine import make_engine
 from hybrid_qp.exceptions import ScenarioError
-from hybrid_qp.partition import Partitions, load_partitions, partitions_path
+from hybrid_qp.partition import (
+    END_COMPONENTS,
+    Partitions,
+    end_quantity,
+    load_partitions,
+    partitions_path,
+)
 from hybrid_qp.progress import ProgressBar
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
@@ -62,7 +68,13 @@ from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane
 from hybrid_qp.sim.mujoco.options import MujocoOptions
 from hybrid_qp.sim.plant import PhysicsSample, Plant, PlantOptions, PlantState
 from hybrid_qp.sim.plant.clearance import leg_clearance
-from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
+from hybrid_qp.sim.reference import (
+    ReferenceContext,
+    arm_end_poses,
+    arm_task_errors,
+    build_reference,
+    leg_end_poses,
+)
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
@@ -156,6 +168,7 @@ class Simulation:
         if "walking" in modes:
             reach += [("walking", lg) for lg in scenario.gait.order] + [("walking", "none")]
         self.partitions.require(reach, f"the gait of scenario {scenario.source}")
+        self._check_arm_tasks(reach)
         # (10) is built with the engine the controller evaluates the objective with
         self.engine = make_engine(self.model, formulation.engine)
         self.controller: Controller = make_controller(self.model, formulation)
@@ -199,6 +212,33 @@ class Simulation:
         self.track_width = float(np.mean([abs(v) for v in lateral.values()]) * 2.0)
 
     # ------------------------------------------------------------------ set-up
+    def _check_arm_tasks(self, reach: list[tuple[str, str]]) -> None:
+        """An arm whose end twist is desired needs a task, and a task needs its arm's end
+        twist desired in some reachable mode/phase (else it would be ignored silently)."""
+        sc = self.scenario
+        tasks = {task.arm for task in sc.arm_tasks}
+        desired_by: dict[str, tuple[str, str]] = {}
+        for key in reach:
+            part = self.partitions.get(*key)
+            des = set(part.names_of(part.des))
+            for li in self.model.arms:
+                arm = li.limb.name
+                if any(end_quantity(arm, c) in des for c in END_COMPONENTS):
+                    desired_by.setdefault(arm, key)
+        for arm, (mode, phase) in desired_by.items():
+            if arm not in tasks:
+                raise ScenarioError(
+                    f"partition {mode}/{phase} ({self.partitions.source}) has {arm}.end "
+                    f"quantities desired, but the scenario gives no task for arm {arm!r} "
+                    "(add [arm_task." + arm + "], hybrid_qp/sim/arm_task.py)",
+                    sc.source, "arm_task", arm)
+        for arm in tasks:
+            if arm not in desired_by:
+                raise ScenarioError(
+                    f"arm {arm!r} has a task, but no partition the run reaches has its end "
+                    f"quantities desired ({self.partitions.source}): the task would be "
+                    "ignored", sc.source, f"arm_task.{arm}", arm)
+
     def initial_state(self) -> PlantState:
         sc = self.scenario
         x, y, yaw = sc.path.body_pose(0.0)
@@ -217,6 +257,9 @@ class Simulation:
                               period=sc.path.period, direction=sc.path.direction,
                               start_angle=sc.path.start_angle, track_width=self.track_width),
                     gait_order=list(sc.gait.order), gait_cycle=sc.gait.cycle,
+                    arms=[li.limb.name for li in self.model.arms],
+                    arm_tasks=[t.as_dict() for t in (self.ctx.arm_tasks.values()
+                                                     or sc.arm_tasks)],
                     terrain=sc.terrain_spec, faults=sc.faults.as_dict(),
                     plant=sc.plant.as_dict(),
                     solver=self.formulation.solver_label,
@@ -224,9 +267,10 @@ class Simulation:
 
     # ------------------------------------------------------------------ one step
     def control_step(self, state: PlantState, t: float, mode: str, gphase: GaitPhase | None,
-                     stance: tuple[bool, ...]) -> tuple[StepResult, dict[str, np.ndarray], float]:
-        """Measure, build (10) and the reference at path time ``t``, call the controller.
-        Returns timing too."""
+                     stance: tuple[bool, ...], t_clock: float | None = None
+                     ) -> tuple[StepResult, dict[str, np.ndarray], float]:
+        """Measure, build (10) and the reference at path time ``t`` (arm tasks at clock time
+        ``t_clock``, default ``t``), call the controller. Returns timing too."""
         t0 = time.perf_counter()
         m = self.model
         meas = self.plant.measure(state)
@@ -236,7 +280,7 @@ class Simulation:
         system = self.engine.system(part, meas.qj, R)
         rpy = np.array([meas.roll, meas.pitch, meas.yaw])
         Y_rate, E, des = build_reference(m, system, self.ctx, t, meas.T_world_B, rpy, meas.qj,
-                                         mode, gphase)
+                                         mode, gphase, t_clock)
         contact = [i for i, s in enumerate(stance) if s]
         if gphase is not None and gphase.swing is None and gphase.next_swing is not None:
             # shift phase: stability is judged on the support that the next swing leaves
@@ -261,7 +305,8 @@ class Simulation:
         n_steps = (planned_steps(T, sc.dt, sc.source, "duration") if duration is None
                    else planned_steps(T, sc.dt, "<cli>", "--duration"))
         started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-        writer = RunWriter(out_dir, RunHeader(tuple(self.model.joint_names), tuple(self.legs)),
+        writer = RunWriter(out_dir, RunHeader(tuple(self.model.joint_names), tuple(self.legs),
+                                              tuple(li.limb.name for li in self.model.arms)),
                            self.run_json("running", started=started, duration=T), force=force)
         wall0 = time.perf_counter()
         status = "completed"
@@ -276,6 +321,11 @@ class Simulation:
             with writer:
                 state = self.initial_state()
                 mode = state.mode
+                # the arm tasks' poses left out are the settled start's arm-end poses
+                starts = arm_end_poses(m, state.qj, state.T_world_B)
+                self.ctx.arm_tasks = {
+                    task.arm: task.resolve(starts[[li.limb.name for li in m.arms].index(
+                        task.arm)]) for task in sc.arm_tasks}
                 t_path = 0.0  # the robot's progress along the path, as a path time
                 for k in range(n_steps):
                     t = k * sc.dt
@@ -310,7 +360,7 @@ class Simulation:
                             gphase = None
                     stance = tuple(gphase is None or gphase.swing != lg for lg in self.legs)
                     result, des, t_ctrl = self.control_step(state, t_path, mode, gphase,
-                                                            stance)
+                                                            stance, t)
                     if not np.all(np.isfinite(result.qj_dot)):
                         status = "stopped:nan_command"
                         break
@@ -338,6 +388,8 @@ class Simulation:
                         support_lost = {"row": k, "t": t + sc.dt,
                                         "carrying": [self.legs[i] for i in contact]}
                     new_poses = leg_end_poses(m, state.qj, state.T_world_B)
+                    arm_poses, arm_err, arm_rot = arm_task_errors(
+                        m, state.qj, state.T_world_B, self.ctx.arm_tasks, t + sc.dt)
                     phase = (-1 if mode == "rolling" else
                              self.legs.index(gphase.swing) if gphase and gphase.swing
                              else len(self.legs))
@@ -363,6 +415,8 @@ class Simulation:
                         null_space_tip_norm=float(result.extras.get("null_space_tip_norm",
                                                                     np.nan)),
                         clearance=clear.clearance, terrain_z=clear.terrain_z,
+                        arm_end=[pz.translation for pz in arm_poses], arm_err=arm_err,
+                        arm_rot_err=arm_rot,
                         **_physics(ps.physics)))
                     bar.update(k, f"{mode} margin {margin:+.2f}")
                     if jump_m > thr.discontinuity_m or jump_rad > thr.discontinuity_rad:

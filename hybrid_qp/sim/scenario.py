@@ -42,7 +42,9 @@ value and the range)::
                  hover_m [0, 1] m, jump_m [0, 10] m, jump_deg [0, 180] deg,
                  discontinuity_m (0, 10] m, discontinuity_deg (0, 180] deg,
                  degraded_fallback_fraction [0, 1], rate_violations, limit_violations,
-                 tip_over_events [0, 1e7] steps / events
+                 tip_over_events [0, 1e7] steps / events, arm_end_error_m [0, 10] m
+    [arm_task.<arm>]  kind = "hold" | "line", position [m] and rpy_deg [deg] in W
+                 (default: the start pose), velocity [m/s] ("line"): hybrid_qp/sim/arm_task.py
     [plant]      kind = "kinematic" (default: hybrid_qp.sim.plant) | "mujoco"
                  (hybrid_qp.sim.mujoco); with "mujoco" any option of MujocoOptions but
                  extent: substep, kp, kv, wheel_kv, lock_kp, lock_kv, passive_stiffness,
@@ -75,6 +77,7 @@ from hybrid_qp.control.base import FAULT_KINDS
 from hybrid_qp.exceptions import ConfigError, ScenarioError
 from hybrid_qp.robot.description import RobotDescription, load_description, read_gait_order
 from hybrid_qp.shipped import SCENARIO_DIRS, SCENARIOS_DIR, shipped_names
+from hybrid_qp.sim.arm_task import ArmTask, parse_arm_tasks
 from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
 from hybrid_qp.sim.mujoco.options import PlantConfig, plant_from_table
 from hybrid_qp.sim.path import CirclePath, path_from_config
@@ -138,6 +141,7 @@ class Scenario:
     source: str = "<dict>"
     validity: ValidityThresholds = field(default_factory=ValidityThresholds)
     plant: PlantConfig = field(default_factory=PlantConfig)
+    arm_tasks: tuple[ArmTask, ...] = ()
 
 
 def planned_steps(duration: float, dt: float, source: str | Path, field: str) -> int:
@@ -255,17 +259,18 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     faults = _faults(f.table("faults", {}), desc)
     validity = _validity(f.table("validity", {}))
     plant = plant_from_table(f.table("plant", {}))
+    arm_tasks = parse_arm_tasks(f.table("arm_task", {}), desc)
     if plant.kind == "mujoco" and (faults.wheel_slip > 0.0 or faults.wheel_slip_noise > 0.0):
         raise ScenarioError("the MuJoCo plant's wheels slip by physics: the wheel-slip fault "
                             "applies to the kinematic plant only", source,
                             "faults.wheel_slip", faults.wheel_slip)
     f.check_unknown(["name", "robot", "duration", "dt", "initial_mode", "path", "terrain",
                      "gait", "switching", "reference", "faults", "validity", "description",
-                     "plant"])
+                     "plant", "arm_task"])
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
-                    source=str(source), validity=validity, plant=plant)
+                    source=str(source), validity=validity, plant=plant, arm_tasks=arm_tasks)
 
 
 def _validity(v: Fields) -> ValidityThresholds:
@@ -287,10 +292,12 @@ def _validity(v: Fields) -> ValidityThresholds:
                                            d.degraded_fallback_fraction, min=0.0, max=1.0),
         rate_violations=v.int("rate_violations", d.rate_violations, min=0, max=MAX_STEPS),
         limit_violations=v.int("limit_violations", d.limit_violations, min=0, max=MAX_STEPS),
-        tip_over_events=v.int("tip_over_events", d.tip_over_events, min=0, max=MAX_STEPS))
+        tip_over_events=v.int("tip_over_events", d.tip_over_events, min=0, max=MAX_STEPS),
+        arm_end_error_m=v.float("arm_end_error_m", d.arm_end_error_m, min=0.0, max=10.0,
+                                unit="m"))
     v.check_unknown(["penetration_m", "hover_m", "jump_m", "jump_deg", "discontinuity_m",
                      "discontinuity_deg", "degraded_fallback_fraction", "rate_violations",
-                     "limit_violations", "tip_over_events"])
+                     "limit_violations", "tip_over_events", "arm_end_error_m"])
     return out
 
 
