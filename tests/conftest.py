@@ -53,3 +53,9 @@ def silo4_model() -> KinematicsModel:
 def rover_model() -> KinematicsModel:
     """KinematicsModel of the shipped six-wheel rover with its arm."""
     return KinematicsModel(load_description("rover"))
+
+
+@pytest.fixture(scope="session")
+def mm_model() -> KinematicsModel:
+    """KinematicsModel of the shipped mobile manipulator (four wheel legs, a 6-DOF arm)."""
+    return KinematicsModel(load_description("mobile_manipulator"))

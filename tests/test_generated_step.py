@@ -257,3 +257,29 @@ def test_vm_and_compiled_step_agree(silo4_model, monkeypatch):
         assert _diff(a.qj_dot, b.qj_dot) < TOL
         assert ref.active == a.active == b.active, name
         assert _diff(ref.qj_dot, b.qj_dot) < (TOL if name == "paper_pinv" else 1e-6)
+
+
+@pytest.mark.parametrize("name", ["paper_pinv", "qp_qpsolvers_daqp"])
+def test_arm_rows_equal_on_the_mobile_manipulator(mm_model, name):
+    """With an arm in (10) (its eq. (9) rows, joints actuated, end twist desired) the
+    compiled step equals the Python path to 1e-12: the QP's data, or the pinv law's step."""
+    cfg = load_formulation(name)
+    ref = make_controller(mm_model, cfg)
+    gen = make_controller(mm_model, _gen(cfg))
+    parts = resolve_partitions(cfg.partitions, "mobile_manipulator", mm_model)
+    part = parts.get("rolling")
+    assert any(n.startswith("arm.end.") for n in part.names_of(part.des))
+    rng = np.random.default_rng(21)
+    for _ in range(3):
+        pb = random_problem(mm_model, parts, rng, "rolling", "rolling")
+        if name == "paper_pinv":
+            a, b = ref.step(pb), gen.step(pb)
+            assert (a.status, a.fallback) == (b.status, b.fallback) == ("solved", "")
+            assert "pivot_ratio" in b.extras  # the compiled step, not a hand-back
+            for f in ("qj_dot", "x_act", "x_unk", "z", "body_twist"):
+                assert _diff(getattr(a, f), getattr(b, f)) < TOL, f
+        else:
+            built = ref.build(pb)[0]
+            q = gen.generated_qp(pb)
+            assert q is not None
+            _same_qp(built.problem, q.problem)

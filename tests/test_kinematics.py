@@ -6,7 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hybrid_qp.kinematics import adjoint, arm_end_form, composite, leg_equation, limb_end_form
+from hybrid_qp.kinematics import (
+    adjoint,
+    arm_end_form,
+    arm_rows,
+    composite,
+    leg_equation,
+    limb_end_form,
+)
+from hybrid_qp.partition import PartitionedSystem, parse_partitions
 from hybrid_qp.robot import KinematicsModel
 from hybrid_qp.robot.description import parse_description
 
@@ -181,3 +189,44 @@ def test_rover_leg_ends_at_q0(rover_model):
     assert m.total_mass == pytest.approx(15.0, abs=1e-12)
     assert [j.role for j in m.limb_index("lm").limb.joints] == ["passive", "locked", "wheel"]
     assert [j.role for j in m.limb_index("arm").limb.joints] == ["active"] * 3
+
+
+@pytest.mark.parametrize("robot", ["rover_model", "mm_model"])
+def test_arm_rows_against_finite_differences_of_the_arm_end_pose(robot, request, random_q):
+    """Eq. (9) world-aligned (arm_rows), and the arm rows of (10) built from it, against
+    central differences of the arm-end pose in W while the body moves on SE(3) with a body
+    twist and the arm joints move: an independent reference (poses only, no Jacobian)."""
+    m = request.getfixturevalue(robot)
+    rng = np.random.default_rng(17)
+    h = 1e-6
+    arm = m.arms[0]
+    ch = list(arm.chain)
+    for _ in range(8):
+        qj = random_q(m, rng)
+        T = pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3)), rng.normal(size=3))
+        v_B = rng.normal(size=6)
+        qd = np.zeros(m.n_joints)
+        qd[ch] = rng.normal(size=len(ch))
+
+        def pose(s, T=T, qj=qj, v_B=v_B, qd=qd):
+            return m.frame_pose(arm.end_frame, qj + s * qd, m.integrate_base(T, v_B, s))
+
+        P1, P0 = pose(h), pose(-h)
+        v_fd = (P1.translation - P0.translation) / (2 * h)
+        w_fd = pin.log3(P1.rotation @ P0.rotation.T) / (2 * h)
+        ar = arm_rows(m, qj, T.rotation)
+        u_aW = ar.H[:6] @ v_B + ar.J[:6] @ qd[ar.joints]
+        np.testing.assert_allclose(u_aW, np.concatenate([v_fd, w_fd]), atol=1e-7)
+        # the arm rows of M z = 0 with z = (xi_b, ..., u_aW, ..., q')
+        parts = parse_partitions({"modes": {"m": {
+            "actuated": [f"{arm.limb.name}.{m.joints[k].name}" for k in ch
+                         if m.joints[k].role == "active"],
+            "desired": [], "unknown": [], "known": "rest"}}}, m)
+        sys = PartitionedSystem.build(m, parts.get("m"), qj, T.rotation)
+        zs = sys.z_slices
+        z = np.zeros(sys.M.shape[1])
+        z[zs.body] = np.linalg.solve(sys.T_b, v_B)           # world / Euler-angle rates
+        z[zs.arm_end(0)] = np.concatenate([v_fd, w_fd])
+        z[zs.joints] = qd[sys.joints]
+        rows = slice(6 * len(m.legs), 6 * len(m.legs) + 6)
+        assert np.max(np.abs(sys.M[rows] @ z)) < 1e-6

@@ -202,3 +202,59 @@ def test_walking_phases_without_none_get_the_stated_default(silo4_model, tmp_pat
                  '"*.hip", "*.knee"]\ndesired = ["{swing}.end.vx"]\nunknown = ["body.*"]\n'
                  'known = "rest"\n')
     assert sorted(p for _, p in load_partitions(f, silo4_model).phases) == ["leg1", "none"]
+
+
+ARM_TASKED = {
+    "actuated": ["*.shoulder", "*.hip", "*.knee", "arm.j?"],
+    "desired": ["body.x", "body.y", "body.yaw", "body.roll", "body.pitch", "arm.end.*"],
+    "unknown": ["body.z", "*.end.vx", "*.end.wx", "*.end.wy"],
+    "known": "rest",
+}
+
+
+def test_arm_quantities_parse_and_take_the_sets_they_are_given(mm_model):
+    names = quantity_names(mm_model)
+    arm_end = [end_quantity("arm", c) for c in END_COMPONENTS]
+    arm_j = [f"arm.j{k}" for k in range(1, 7)]
+    assert names[6 + 24:6 + 30] == arm_end and names[-6:] == arm_j
+    part = parse_partitions({"modes": {"rolling": ARM_TASKED}}, mm_model).get("rolling")
+    assert part.names_of(part.des)[-6:] == arm_end
+    assert part.names_of(part.act)[-6:] == arm_j
+    # a glob limb part names legs only: *.end.vx took no arm quantity
+    assert "arm.end.vx" not in part.names_of(part.unk)
+
+
+def test_an_arm_no_pattern_names_is_held_with_its_end_unknown(mm_model, rover_model):
+    for m in (mm_model, rover_model):
+        part = parse_partitions({"modes": {"rolling": dict(
+            ARM_TASKED, actuated=["*.shoulder", "*.hip", "*.knee"] if m is mm_model
+            else ["*.steer"], desired=["body.x", "body.y", "body.yaw"],
+            unknown=["body.z", "body.roll", "body.pitch", "*.end.vx", "*.end.wx", "*.end.wy",
+                     *(["*.swing"] if m is rover_model else [])])}}, m).get("rolling")
+        arm = m.arms[0].limb.name
+        assert set(part.names_of(part.unk)) >= {end_quantity(arm, c) for c in END_COMPONENTS}
+        joints = {f"{arm}.{m.joints[k].name}" for k in m.arms[0].chain}
+        assert joints <= set(part.names_of(part.kno))
+        # with "rest" on unknown, the default still holds the arm's joints known
+        p2 = parse_partitions({"modes": {"r": {"actuated": part.names_of(part.act),
+                                                "desired": [], "known": ["body.*"],
+                                                "unknown": "rest"}}}, m).get("r")
+        assert joints <= set(p2.names_of(p2.kno))
+
+
+def test_arm_pattern_errors_name_the_field(mm_model):
+    with pytest.raises(PartitionError) as info:
+        parse_partitions({"modes": {"rolling": dict(ARM_TASKED, actuated=[
+            "*.shoulder", "*.hip", "*.knee", "arm.*"])}}, mm_model, "mm.toml")
+    assert "arm.end.vx" in str(info.value)  # arm.* matches the end twist too: not a joint
+    with pytest.raises(PartitionError, match=r"arm\.end\.wz, arm\.<joint>"):
+        parse_partitions({"modes": {"rolling": dict(ARM_TASKED, desired=["arm.end.vq"])}},
+                         mm_model, "mm.toml")
+
+
+def test_shipped_mobile_manipulator_partitions_rank(mm_model):
+    parts = load_partitions(partitions_path("mobile_manipulator"), mm_model)
+    (row,) = analyze(mm_model, parts)
+    # 4 legs + 1 arm: 30 rows, consistent, the arm's rows exactly determined
+    assert (row["rows"], row["rank_A"], row["rank_AB"]) == (30, 30, 30)
+    assert row["n_a"] == 12 + 6 and row["nullity"] == 1
