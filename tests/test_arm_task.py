@@ -124,3 +124,17 @@ def test_mobile_manipulator_holds_its_arm_end_over_a_bump(tmp_path, formulation)
     assert np.ptp(run.q[:, arm], axis=0).max() > 0.05  # the arm moved to hold the pose
     ends = np.column_stack([run.extra[f"arm_{c}:arm"] for c in "xyz"])
     assert np.ptp(ends, axis=0).max() < 0.02 < np.ptp(run.base[:, 0])
+    rpy = np.column_stack([run.extra[f"arm_{c}:arm"] for c in ("roll", "pitch", "yaw")])
+    assert np.ptp(np.unwrap(rpy, axis=0), axis=0).max() < 0.01  # the attitude held too
+
+
+def test_a_line_task_moves_the_arm_end_along_its_world_velocity(tmp_path):
+    sc = _scenario(duration=2.0, path={"kind": "circle", "radius": 10.0,
+                                       "period": 1256.6370614359173,
+                                       "start_angle": -1.5707963267948966},
+                   arm_task={"arm": {"kind": "line", "velocity": [0.05, 0.0, 0.03]}})
+    res = run_experiment(sc, "qp_qpsolvers_daqp", tmp_path / "line", progress=False)
+    assert res.status == "completed" and res.metrics["arm_end_error_max_m"] < 1e-3
+    run = load_run(res.out_dir)
+    ends = np.column_stack([run.extra[f"arm_{c}:arm"] for c in "xyz"])
+    np.testing.assert_allclose(ends[-1] - ends[0], [0.05 * 1.99, 0.0, 0.03 * 1.99], atol=1e-3)

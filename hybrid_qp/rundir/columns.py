@@ -130,6 +130,12 @@ COLUMNS: tuple[Column, ...] = (
            per="arm"),
     Column("arm_z:{arm}", "arm_end", "float", "m", "world arm-end position", ".6f", 2,
            per="arm"),
+    Column("arm_roll:{arm}", "arm_rpy", "float", "rad",
+           "world arm-end attitude (Rz(yaw) Ry(pitch) Rx(roll))", ".6f", 0, per="arm"),
+    Column("arm_pitch:{arm}", "arm_rpy", "float", "rad", "world arm-end attitude", ".6f", 1,
+           per="arm"),
+    Column("arm_yaw:{arm}", "arm_rpy", "float", "rad", "world arm-end attitude", ".6f", 2,
+           per="arm"),
     Column("arm_err:{arm}", "arm_err", "float", "m",
            "|p_des - p| of the arm end's task (NaN: the arm has no task)", ".3e", per="arm"),
     Column("arm_rot_err:{arm}", "arm_rot_err", "float", "rad",
@@ -219,6 +225,7 @@ class StepRecord:
     torque: Sequence[float] | None = field(default=None, kw_only=True)        # (n,) [N m]
     # the arms (m of them; empty for a robot without arms)
     arm_end: Sequence[Sequence[float]] = field(default=(), kw_only=True)      # (m, 3) [m]
+    arm_rpy: Sequence[Sequence[float]] = field(default=(), kw_only=True)      # (m, 3) [rad]
     arm_err: Sequence[float] = field(default=(), kw_only=True)                # (m,) [m]
     arm_rot_err: Sequence[float] = field(default=(), kw_only=True)            # (m,) [rad]
 

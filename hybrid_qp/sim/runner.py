@@ -415,7 +415,9 @@ class Simulation:
                         null_space_tip_norm=float(result.extras.get("null_space_tip_norm",
                                                                     np.nan)),
                         clearance=clear.clearance, terrain_z=clear.terrain_z,
-                        arm_end=[pz.translation for pz in arm_poses], arm_err=arm_err,
+                        arm_end=[pz.translation for pz in arm_poses],
+                        arm_rpy=[pin.rpy.matrixToRpy(pz.rotation) for pz in arm_poses],
+                        arm_err=arm_err,
                         arm_rot_err=arm_rot,
                         **_physics(ps.physics)))
                     bar.update(k, f"{mode} margin {margin:+.2f}")
