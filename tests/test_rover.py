@@ -14,10 +14,11 @@ from hybrid_qp.partition import analyze, load_partitions, partitions_path
 def test_rover_partition_is_consistent_for_any_known_rates(rover_model):
     """Rank(A) = rows: every known/desired rate vector has an exact solution (no
     inconsistent rows for the QP's equalities), and the two-dimensional null space is the
-    suspension's own (passive swings and wheel pitch), with no actuated component."""
+    suspension's own (passive swings and wheel pitch), with no actuated component. Rows:
+    6 per wheel leg and 6 of the arm's eq. (9) (its joints held, its end twist unknown)."""
     parts = load_partitions(partitions_path("rover"), rover_model)
     [row] = analyze(rover_model, parts)
-    assert (row["n_a"], row["rows"], row["rank_A"], row["rank_AB"]) == (4, 36, 36, 36)
+    assert (row["n_a"], row["rows"], row["rank_A"], row["rank_AB"]) == (4, 42, 42, 42)
     assert row["nullity"] == 2 and row["kind"] == "under-determined"
 
 
