@@ -11,7 +11,11 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   (``b`` = ``path.track_width``): counter-clockwise, the left side runs on the inner circle
   ``r - b/2``. A leg's error at a row where it is in contact is the signed radial distance
   ``|p_xy - c| - r_leg`` of its world leg-end position; ``max`` is of ``|error|``, ``rms``
-  of the error, per leg and over all legs' samples pooled.
+  of the error, per leg and over all legs' samples pooled. On a line, polyline or
+  figure-eight (:mod:`hybrid_qp.sim.path`) a leg's error is its signed offset to the left
+  of its side track ``point + lateral * left`` at the foot of its normal on the path (the
+  projection followed along the run, so that near a figure-eight's crossing a leg keeps
+  its branch).
 * **Walking cycle.** Within one walking period, a cycle starts where the period or the
   previous cycle starts and ends when the last of the legs completes its first swing of
   the cycle (the end of that swing's last row; the touch-down must be observed, i.e. a
@@ -65,7 +69,9 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   the arc length covered by the base's projection on the reference circle (``radius``
   times the unwrapped polar angle from the path's ``start_angle`` at ``t = 0`` to the last
   row, times ``direction``) over the planned distance (``radius * 2 pi *
-  run.json["duration"] / period``). ``highest_terrain_m`` = per side (``left`` /
+  run.json["duration"] / period``); on another path, the arc length of the projection of
+  the last row's base on the path (followed along the run) over ``speed * duration``.
+  ``highest_terrain_m`` = per side (``left`` /
   ``right``, :meth:`~hybrid_qp.rundir.RunData.leg_side`) the largest ``terrain_z`` under a
   carrying leg (None for a side without one).
 
@@ -96,6 +102,8 @@ from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.control.base import status_ok
 from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.rundir import METRICS_JSON, RunData, load_run
+from hybrid_qp.sim.path import Path as ReferencePath
+from hybrid_qp.sim.path import path_from_dict
 from hybrid_qp.tolerances import LOGGED_LIMIT_TOL
 
 __all__ = [
@@ -213,13 +221,67 @@ def leg_circle_radius(run: RunData, leg: str) -> float | None:
     return float(p["radius"] - p["direction"] * lateral)
 
 
+def _other_path(run: RunData) -> tuple[ReferencePath, float | None] | None:
+    """The run's path rebuilt from run.json when it is not a circle (line, polyline,
+    figure-eight: :func:`hybrid_qp.sim.path.path_from_dict`), with its track width; None
+    when run.json has a circle, no path or one that does not rebuild."""
+    p = run.info.get("path")
+    if not isinstance(p, dict) or p.get("kind", "circle") == "circle":
+        return None
+    try:
+        path = path_from_dict(p)
+    except HybridQPError:
+        return None
+    b = p.get("track_width")
+    return path, (float(b) if isinstance(b, (int, float)) else None)
+
+
+def _side_offset(run: RunData, leg: str, track_width: float | None) -> float | None:
+    """``+b/2`` for a left leg, ``-b/2`` for a right one (None when unknown)."""
+    side = run.leg_side(leg)
+    if track_width is None or side is None:
+        return None
+    return 0.5 * track_width * (1.0 if side == "left" else -1.0)
+
+
+def _track_errors(run: RunData, path: ReferencePath, track_width: float | None
+                  ) -> dict[str, Any]:
+    """:func:`path_errors` of a line, polyline or figure-eight: each leg's signed offset
+    to the left of its side track (:meth:`~hybrid_qp.sim.path.PiecewisePath.lateral_errors`,
+    the projection followed along the run from the first contact row's time)."""
+    per_leg: dict[str, dict[str, Any]] = {}
+    pooled: list[np.ndarray] = []
+    for i, leg in enumerate(run.legs):
+        lat = _side_offset(run, leg, track_width)
+        mask = run.contact[:, i] & np.all(np.isfinite(run.end[:, i, :2]), axis=1)
+        entry: dict[str, Any] = {"radius_m": None, "lateral_m": lat,
+                                 "n_samples": int(mask.sum()),
+                                 "max_m": None, "rms_m": None, "mean_m": None}
+        if lat is not None and mask.any():
+            err = path.lateral_errors(run.end[mask, i, :2], lat, float(run.t[mask][0]))
+            entry.update(max_m=float(np.max(np.abs(err))), rms_m=float(np.sqrt(np.mean(err**2))),
+                         mean_m=float(np.mean(err)))
+            pooled.append(err)
+        per_leg[leg] = entry
+    if pooled:
+        allerr = np.concatenate(pooled)
+        return {"max_m": float(np.max(np.abs(allerr))),
+                "rms_m": float(np.sqrt(np.mean(allerr**2))), "per_leg": per_leg}
+    return {"max_m": None, "rms_m": None, "per_leg": per_leg}
+
+
 def path_errors(run: RunData) -> dict[str, Any]:
-    """Radial path errors of the legs in contact.
+    """Path errors of the legs in contact (module docstring): radial on a circle, lateral to
+    the side track on the other paths.
 
     Returns:
         ``{"max_m", "rms_m", "per_leg": {leg: {"max_m", "rms_m", "mean_m", "n_samples",
-        "radius_m"}}}``; values None when not computable.
+        "radius_m"}}}`` (``radius_m`` None and ``lateral_m`` the side offset on a path that
+        is not a circle); values None when not computable.
     """
+    other = _other_path(run)
+    if other is not None:
+        return _track_errors(run, *other)
     p = _path(run)
     per_leg: dict[str, dict[str, Any]] = {}
     pooled: list[np.ndarray] = []
@@ -323,6 +385,16 @@ def path_fraction(run: RunData) -> float | None:
     p = _path(run)
     info = run.info.get("path")
     planned = _num(run.info, "duration")
+    other = _other_path(run)
+    if other is not None:
+        if run.n_steps == 0 or not planned:
+            return None
+        path = other[0]
+        base = run.base[:, :2]
+        step = max(1, run.n_steps // 5000)   # the base moves little per row: every k-th
+        s = path.progress(base[::step] if (run.n_steps - 1) % step == 0
+                          else np.vstack([base[::step], base[-1:]]), 0.0)
+        return float(s[-1] / (path.speed * planned))
     if p is None or run.n_steps == 0 or not planned or not isinstance(info, dict):
         return None
     try:

@@ -46,7 +46,11 @@ naming the file, the field, the value and the range):
 Robot-level choices that generic code would otherwise hard-code (all optional):
 
 * ``gait_order``: the legs in crawl swing order, the default of a scenario's ``gait.order``
-  (default: the legs in file order). Distinct leg names.
+  (absent: None, and a scenario takes the wave gait of the legs' nominal positions,
+  :func:`hybrid_qp.sim.gait.wave_order`). Distinct leg names.
+* ``com_shift`` [0, 1] and ``body_height`` (0, 10] m: the defaults of a scenario's
+  ``gait.com_shift`` and ``reference.body_height`` (absent: derived from the geometry by
+  the scenario, :mod:`hybrid_qp.sim.scenario`).
 * ``[figures]``: the legs the report draws (:mod:`hybrid_qp.report.plots`): ``cycle_leg``
   (Fig. 4, active joints over the first walking cycle) and ``joints_leg`` (Fig. 6, active
   joints over the whole run); each defaults to the last leg.
@@ -233,21 +237,33 @@ class RobotDescription:
     """A whole robot: body and limbs. Legs come first in :attr:`legs` order of the file.
 
     Attributes:
-        gait_order: Leg names in crawl swing order (a scenario's default ``gait.order``).
+        gait_order: Leg names in crawl swing order (a scenario's default ``gait.order``;
+            None when the file does not give it).
         figures: The legs the report's figures draw.
+        com_shift: The robot's default gait CoM shift [-] (None: from the geometry).
+        body_height: The robot's default body height above its contacts [m] (None: the
+            nominal height at q0).
     """
 
     name: str
     body: Body
     limbs: tuple[Limb, ...]
-    gait_order: tuple[str, ...]
+    gait_order: tuple[str, ...] | None
     figures: FigureLegs
     source: str = "<dict>"
     notes: dict[str, Any] = field(default_factory=dict, compare=False)
+    com_shift: float | None = None
+    body_height: float | None = None
 
     @property
     def legs(self) -> list[Limb]:
         return [lb for lb in self.limbs if lb.kind == "leg"]
+
+    @property
+    def can_roll(self) -> bool:
+        """Whether every leg ends in a wheel (``wheel`` or ``lockable_wheel``): a robot with
+        a point foot cannot be in rolling mode."""
+        return all(lb.end.kind in ("wheel", "lockable_wheel") for lb in self.legs)
 
     @property
     def arms(self) -> list[Limb]:
@@ -457,7 +473,10 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
     legs = [lb.name for lb in limbs if lb.kind == "leg"]
     if not legs:
         raise f.fail("limbs", "a robot needs at least one leg", None)
-    gait_order = read_gait_order(f, "gait_order", legs, legs)
+    gait_order = read_gait_order(f, "gait_order", legs, legs) if f.has("gait_order") else None
+    com_shift = f.float("com_shift", min=0.0, max=1.0) if f.has("com_shift") else None
+    body_height = (f.float("body_height", min=0.0, strict_min=True, max=MAX_LENGTH, unit="m")
+                   if f.has("body_height") else None)
     fig = f.table("figures", {})
     keys = [k.name for k in fields(FigureLegs)]
     figures = FigureLegs(**{key: _check_leg(fig, key, fig.str(key, legs[-1]), legs)
@@ -466,8 +485,10 @@ def parse_description(data: dict[str, Any], source: str | Path = "<dict>") -> Ro
     nf = f.table("notes", {})
     notes = {key: nf.text(key) for key in nf.data}
     f.check_unknown(["name", "angle_unit", "dh_convention", "body", "templates", "limbs",
-                     "gait_order", "figures", "notes"])
-    return RobotDescription(name, body, limbs, gait_order, figures, str(source), dict(notes))
+                     "gait_order", "figures", "notes", "com_shift", "body_height"])
+    return RobotDescription(name, body, limbs, gait_order, figures, str(source), dict(notes),
+                            com_shift, body_height)
+
 
 
 def read_gait_order(f: Fields, key: str, default: Sequence[str] | None,

@@ -18,13 +18,19 @@ parameters' defaults are the scenario file's (:mod:`hybrid_qp.sim.scenario`).
   updated to where the foot touched; a foot that has not touched by the planned end keeps
   descending (``descent_speed``, by up to ``max_descent``). The next slot starts when the
   swing ends, so a long swing postpones the schedule instead of being cut short.
-* **Footholds**: on the leg's own track (the side circle of its nominal lateral offset,
-  :meth:`CirclePath.side_point`), half a cycle of path time ahead of where the robot is
-  (the path progress of the centre of the feet, :meth:`CirclePath.progress_time`, not the
+* **Footholds**: on the leg's own track (the side track of its nominal lateral offset,
+  :meth:`hybrid_qp.sim.path.Path.side_point`), half a cycle of path time ahead of where the
+  robot is (the path progress of the centre of the feet,
+  :meth:`hybrid_qp.sim.path.Path.progress_time`, not the
   clock: a walk slower than the path does not stretch the steps), and at most ``max_step``
   from the lift-off point (re-projected onto the track); the height comes from the terrain
   map the planner is given (possibly erroneous). On the track, a walk -> roll transition
-  leaves each locked wheel on its circle.
+  leaves each locked wheel on its side track.
+* **Defaults from the geometry** (when neither the scenario nor the robot file gives
+  them): the swing order is :func:`wave_order` of the nominal footholds (each side back
+  to front, the left side first: for SILO4 the paper's crawl order, for a hexapod a
+  one-leg-at-a-time wave gait, not a tripod: the crawl swings one leg per slot);
+  ``com_shift`` is :func:`default_com_shift` of the nominal footholds.
 * **Body**: follows the feet ("the swing leg is the leader and the body the follower"):
   it moves only in the shift phases (a discontinuous crawl), from the centre of the feet
   towards the centroid of the next support polygon (``com_shift`` of the way), and
@@ -49,12 +55,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_qp.sim.path import CirclePath
+from hybrid_qp.sim.path import Path
 from hybrid_qp.sim.swing import SwingTrajectory, plan_swing, smooth_step
 from hybrid_qp.sim.terrain import Terrain
 
 __all__ = [
+    "COM_DEPTH_FRACTION",
     "GaitConfig",
+    "default_com_shift",
+    "wave_order",
     "SwitchConfig",
     "ModeSwitcher",
     "CrawlGait",
@@ -116,6 +125,94 @@ class GaitConfig:
     max_step: float
     descent_speed: float
     max_descent: float
+
+
+COM_DEPTH_FRACTION = 0.3
+"""The default CoM shift puts the body target at least this fraction of the way from the
+edge of each support polygon to the depth of its feet's centroid (:func:`default_com_shift`)."""
+
+
+def _depth(poly: np.ndarray, x: np.ndarray) -> float:
+    """Signed distance [m] of ``x`` (2,) inside the convex polygon ``poly`` (k, 2) (counter-
+    clockwise hull): the least distance to an edge line, negative outside."""
+    d = np.inf
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        e = b - a
+        n = float(np.hypot(*e))
+        if n > 0.0:
+            d = min(d, float(e[0] * (x[1] - a[1]) - e[1] * (x[0] - a[0])) / n)
+    return float(d)
+
+
+def _hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull (counter-clockwise, Andrew's monotone chain) of (k, 2) points."""
+    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+    if len(pts) < 3:
+        return np.array(pts)
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def wave_order(feet_xy: dict[str, np.ndarray]) -> tuple[str, ...]:
+    """The wave gait order of legs whose nominal feet are at ``feet_xy`` (x, y) in B [m]
+    (x forward, y left; in the robot's leg order).
+
+    Each side back to front, the left side (``y > 0``) first, then the right (``y <= 0``);
+    legs at equal ``x`` keep their order. For four legs at the corners it is the classic
+    crawl (left-back, left-front, right-back, right-front: SILO4's order, started one leg
+    earlier); for six, the one-leg-at-a-time wave gait (McGhee & Frank 1968).
+    """
+    xy = {k: np.asarray(v, dtype=float) for k, v in feet_xy.items()}
+    left = sorted((k for k in xy if xy[k][1] > 0.0), key=lambda k: float(xy[k][0]))
+    right = sorted((k for k in xy if xy[k][1] <= 0.0), key=lambda k: float(xy[k][0]))
+    return tuple(left + right)
+
+
+def default_com_shift(feet_xy: dict[str, np.ndarray], order: tuple[str, ...] | list[str]
+                      ) -> float:
+    """The CoM shift implied by the support polygons of the nominal footholds.
+
+    For each swing leg ``k`` of ``order``: the support polygon ``P_k`` of the other legs'
+    feet (x, y) in B [m], the centre ``c`` of all feet and the centroid ``c_k`` of the
+    others. The shift of leg ``k`` is the least ``f`` in [0, 1] that puts ``c + f (c_k - c)``
+    at a depth inside ``P_k`` of at least :data:`COM_DEPTH_FRACTION` times the depth of
+    ``c_k``; the default is the largest over the legs (0.3 for a rectangle of four feet,
+    where ``c`` lies on the diagonal; 0 when ``c`` is already that deep, as for a hexapod's
+    five-foot supports). With fewer than three supporting feet there is no polygon: 0.
+    """
+    xy = {k: np.asarray(v, dtype=float)[:2] for k, v in feet_xy.items()}
+    c = np.mean([xy[k] for k in order], axis=0)
+    worst = 0.0
+    for leg in order:
+        others = [xy[k] for k in order if k != leg]
+        if len(others) < 3:
+            return 0.0
+        poly = _hull(np.array(others))
+        if len(poly) < 3:
+            continue
+        ck = np.mean(others, axis=0)
+        target = COM_DEPTH_FRACTION * _depth(poly, ck)
+        if _depth(poly, c) >= target:
+            continue
+        lo, hi = 0.0, 1.0   # the depth is concave along the segment: bisection
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if _depth(poly, c + mid * (ck - c)) >= target:
+                hi = mid
+            else:
+                lo = mid
+        worst = max(worst, hi)
+    return float(worst)
 
 
 @dataclass(frozen=True)
@@ -215,7 +312,7 @@ class CrawlGait:
             under the swing is sampled that far beyond both ends.
     """
 
-    path: CirclePath
+    path: Path
     terrain_map: Terrain
     nominal_B: dict[str, np.ndarray]
     cfg: GaitConfig
@@ -253,8 +350,9 @@ class CrawlGait:
             d = xy - np.asarray(p0, dtype=float)[:2]
             n = float(np.linalg.norm(d))
             if n > self.cfg.max_step:
-                xy = np.asarray(self.path.closest_point(
-                    np.asarray(p0, dtype=float)[:2] + d * (self.cfg.max_step / n), lat))
+                xy = np.asarray(self.path.side_closest(
+                    np.asarray(p0, dtype=float)[:2] + d * (self.cfg.max_step / n), lat,
+                    t_ref + float(off[0]) / self.path.speed))
         return np.array([xy[0], xy[1], float(self.terrain_map.height(xy[0], xy[1]))])
 
     def progress(self, feet_W: dict[str, np.ndarray], t_near: float) -> float:

@@ -1,23 +1,50 @@
-"""The reference path: a circle traversed at constant speed (paper, Section 5).
+"""Reference paths: circle, line, polyline, figure-eight, traversed at constant speed.
 
 Conventions (owned here):
 
 * Positions are horizontal (x, y) [m] in the world frame W; angles [rad]; time [s].
-* The path point at time ``t`` sits at polar angle ``angle(t) = start_angle + direction *
-  omega * t`` about ``center``, ``omega = 2 pi / period``. ``direction = +1`` is
-  counter-clockwise seen from above (a left turn), ``-1`` clockwise.
-* The **path frame** at ``t`` has its origin on the circle, x along the direction of travel
-  (the tangent, yaw ``heading(t)``), y to the left. A robot whose body frame coincides with
-  it has its left side (lateral offset ``+b/2``) on the circle of radius
-  ``r - direction * b/2``: for the default counter-clockwise run the **left side is the
-  inner circle** ``r - b/2`` and the right side the outer circle ``r + b/2``.
-* The paper's run: ``r = 2.5 m`` in ``400 s``, i.e. ``2 pi 2.5 / 400 = 0.0393 m/s`` (the
+* Every path is a :class:`Path`: its point moves at a constant ``speed`` along its arc
+  length (``s = speed * t``, ``s = 0`` at ``t = 0``); the **path frame** at ``t`` has its
+  origin on the path, x along the direction of travel (the tangent, yaw ``heading(t)``:
+  the robot's heading follows the path), y to the left. ``heading_rate(t) = speed *
+  curvature_at(t)`` (curvature > 0 turning left). A robot whose body frame coincides with
+  the path frame has its left side (lateral offset ``+b/2``) on the **side track**
+  ``point(t) + (b/2) left(t)``, offset exactly along the normal (the parallel curve; it
+  exists while ``b/2 < min_radius``).
+* **circle** (:class:`CirclePath`, the paper's Section 5): polar angle ``angle(t) =
+  start_angle + direction * omega * t`` about ``center``, ``omega = 2 pi / period``;
+  ``direction = +1`` is counter-clockwise seen from above (a left turn), ``-1`` clockwise.
+  For the counter-clockwise run the **left side is the inner circle** ``r - b/2``. The
+  paper's run: ``r = 2.5 m`` in ``400 s``, i.e. ``2 pi 2.5 / 400 = 0.0393 m/s`` (the
   printed "2.35 m/s" is a misprint; see READING_NOTES.md).
-* ``[path]`` TOML tables are read by :func:`path_from_config`; ``start_angle`` is in
-  radians unless the table says ``angle_unit = "deg"``. Ranges: ``radius`` (0, 1e3] m
-  (:data:`MAX_RADIUS`), ``period`` (0, 1e6] s (:data:`MAX_PERIOD`), ``center`` entries
-  ``|.| <= 1e4`` m (:data:`MAX_COORD`), ``direction`` +1 or -1, ``start_angle``
-  [-2 pi, 2 pi] rad ([-360, 360] deg).
+* **line** (:class:`LinePath`): from ``start`` with yaw ``heading``; heading constant.
+* **polyline** (:class:`PolylinePath`): straight segments through ``waypoints`` joined by
+  **circular fillets** of radius ``fillet_radius`` tangent to both segments at each inner
+  waypoint (a robot cannot turn on the spot: the heading is continuous, the yaw rate
+  ``speed / fillet_radius`` on a fillet); it continues straight past the last waypoint.
+* **figure_eight** (:class:`FigureEightPath`): two lobe circles of ``radius`` whose
+  centres lie ``separation`` either side of ``center`` along ``axis_heading``, joined by the
+  two tangent lines that cross at ``center`` (lines and arcs: exact arc length, constant
+  speed); ``separation = radius`` gives two touching circles.
+* A point's **progress** (:meth:`Path.progress_time`) is the path time of the foot of its
+  normal on the path: closed form on the circle; on the piecewise paths the nearest foot
+  within :data:`PROJECT_WINDOW` of arc length of an estimate (so that near the crossing of
+  a figure-eight a robot keeps its own branch).
+* ``[path]`` TOML tables are read by :func:`path_from_config`; angles (``start_angle``,
+  ``heading``, ``axis_heading``) are in radians unless the table says ``angle_unit =
+  "deg"``, each in [-2 pi, 2 pi] rad ([-360, 360] deg). Keys and ranges per kind:
+
+  - ``circle``: ``radius`` (0, 1e3] m (:data:`MAX_RADIUS`, default 2.5), ``period``
+    (0, 1e6] s (:data:`MAX_PERIOD`, default 400), ``center`` entries ``|.| <= 1e4`` m
+    (:data:`MAX_COORD`), ``direction`` +1 or -1, ``start_angle`` (default -pi/2);
+  - ``line``: ``start = [x, y]`` (``|.| <= 1e4`` m), ``heading`` (0), ``speed``
+    (0, 10] m/s (:data:`MAX_SPEED`, default :data:`DEFAULT_SPEED`);
+  - ``polyline``: ``waypoints`` 2 to :data:`MAX_WAYPOINTS` points ``[x, y]`` (consecutive
+    ones distinct, each turn at most :data:`MAX_TURN`), ``fillet_radius`` (0, 1e3] m
+    (0.5; the fillets of each segment must fit on it), ``speed``;
+  - ``figure_eight``: ``center``, ``radius`` (0, 1e3] m (1.5), ``separation`` [radius,
+    1e3] m (default max(2, radius)), ``axis_heading`` (0), ``direction`` (+1: the first
+    lobe turns left), ``speed``.
 """
 
 from __future__ import annotations
@@ -25,23 +52,34 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybrid_qp.config import Fields
+from hybrid_qp.config import Fields, bare_message
 from hybrid_qp.exceptions import ScenarioError
 
-__all__ = ["CirclePath", "path_from_config", "PATH_KINDS", "MAX_COORD", "MAX_PERIOD",
-           "MAX_RADIUS", "wrap_angle"]
+__all__ = ["Path", "CirclePath", "PiecewisePath", "LinePath", "PolylinePath",
+           "FigureEightPath", "Segment", "path_from_config", "path_from_dict", "PATH_KINDS",
+           "MAX_COORD", "MAX_PERIOD", "MAX_RADIUS", "MAX_SPEED", "MAX_WAYPOINTS", "MAX_TURN",
+           "DEFAULT_SPEED", "PROJECT_WINDOW", "wrap_angle"]
 
-PATH_KINDS: tuple[str, ...] = ("circle",)
+PATH_KINDS: tuple[str, ...] = ("circle", "line", "polyline", "figure_eight")
 MAX_RADIUS = 1e3
 """Largest path radius [m]."""
 MAX_PERIOD = 1e6
 """Longest lap period [s] (the paper's: 400 s)."""
 MAX_COORD = 1e4
-"""Largest ``|x|``, ``|y|`` of the circle centre [m]."""
+"""Largest ``|x|``, ``|y|`` of a centre, start or waypoint [m]."""
+MAX_SPEED = 10.0
+"""Largest speed along a line, polyline or figure-eight [m/s]."""
+DEFAULT_SPEED = 0.04
+"""Default speed of a line, polyline or figure-eight [m/s] (about the paper's circle's)."""
+MAX_WAYPOINTS = 1000
+"""Most waypoints of a polyline."""
+MAX_TURN = math.radians(170.0)
+"""Largest heading change at a polyline waypoint [rad] (a reversal has no fillet)."""
 FloatOrArray = float | NDArray[np.float64]
 
 
@@ -303,36 +341,610 @@ class CirclePath:
         phi = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
         return max(0.0, float(self.direction * (phi[-1] - phi[0]) / (2.0 * math.pi)))
 
+    # -- the Path protocol (shared with the piecewise paths) -----------------------------
+    kind = "circle"
 
-def path_from_config(fields: Fields) -> CirclePath:
-    """Build the reference path from a ``[path]`` table.
+    @property
+    def min_radius(self) -> float:
+        """Smallest radius of curvature of the path [m] (a side track needs ``|b/2|`` less)."""
+        return self.radius
 
-    Keys: ``kind = "circle"`` (default), ``radius`` [m] (default 2.5), ``period`` [s]
-    (default 400), ``center = [x, y]`` [m] (default [0, 0]), ``direction`` (+1
-    counter-clockwise, -1 clockwise; default +1), ``start_angle`` (default -90 deg),
-    ``angle_unit = "rad" | "deg"`` (default "rad").
+    @property
+    def lap_length(self) -> float | None:
+        """Length of one lap [m] (the circumference)."""
+        return 2.0 * math.pi * self.radius
+
+    def heading_rate(self, t: ArrayLike) -> FloatOrArray:
+        """Yaw rate [rad/s] of the path frame at ``t``: ``direction * omega`` (constant)."""
+        return _scalar_or(np.full(np.shape(t), self.angular_rate))
+
+    def curvature_at(self, t: ArrayLike) -> FloatOrArray:
+        """Signed curvature [1/m] at ``t``: ``direction / r`` (constant)."""
+        return _scalar_or(np.full(np.shape(t), self.curvature))
+
+    def side_track(self, t: ArrayLike, lateral_offset: float) -> NDArray[np.float64]:
+        """Point (2,) or (..., 2) [m] of the side track ``lateral_offset`` to the left at
+        ``t``: ``point(t) + lateral_offset * left(t)`` (on the side circle)."""
+        return self.offset_point(t, lateral_offset)
+
+    def side_closest(self, points: ArrayLike, lateral_offset: float,
+                     t_near: float | None = None) -> NDArray[np.float64]:
+        """Closest point of the side track (the radial projection; ``t_near`` unused)."""
+        return self.closest_point(points, lateral_offset)
+
+    def track(self, point: ArrayLike, lateral_offset: float, t_near: float
+              ) -> tuple[float, float]:
+        """``(heading [rad], steer [m])`` of a wheel at ``point`` (2,) on its side track.
+
+        ``heading``: yaw of the tangent of the side circle through ``point``'s radial line;
+        ``steer``: how far the track lies to the left of the point, ``direction *
+        (|p - c| - side_radius)`` (positive: steer left). ``t_near`` unused.
+        """
+        rad = np.asarray(point, dtype=float)[:2] - np.asarray(self.center)
+        dist = float(np.hypot(*rad))
+        tang = self.direction * np.array([-rad[1], rad[0]]) / max(dist, 1e-9)
+        radial_err = dist - self.side_radius(lateral_offset)
+        return math.atan2(tang[1], tang[0]), self.direction * radial_err
+
+    def bounds(self, t_end: float) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` [m] of the whole circle (``t_end`` unused)."""
+        cx, cy = self.center
+        r = self.radius
+        return (cx - r, cx + r, cy - r, cy + r)
+
+    def as_dict(self) -> dict[str, object]:
+        """The ``[path]`` table that rebuilds this path (run.json's ``path``)."""
+        return dict(kind="circle", center=list(self.center), radius=self.radius,
+                    period=self.period, direction=self.direction,
+                    start_angle=self.start_angle)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One piece of a piecewise path: a straight line (``kappa = 0``) or a circular arc.
+
+    Attributes:
+        s0: Arc length at its start [m].
+        p0: Start point (x, y) in W [m].
+        h0: Heading (yaw of the tangent) at its start [rad], unwrapped along the path.
+        length: Its length [m] (>= 0).
+        kappa: Signed curvature [1/m] (> 0 turns left).
+    """
+
+    s0: float
+    p0: tuple[float, float]
+    h0: float
+    length: float
+    kappa: float
+
+    @property
+    def end(self) -> tuple[tuple[float, float], float]:
+        """``(end point, end heading)``."""
+        p = _segment_point(self.p0, self.h0, self.kappa, np.asarray(self.length))
+        return (float(p[0]), float(p[1])), self.h0 + self.kappa * self.length
+
+
+def _segment_point(p0: tuple[float, float], h0: float, kappa: float | NDArray[np.float64],
+                   u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Point (..., 2) at arc length ``u`` from ``p0`` with start heading ``h0``."""
+    kappa = np.asarray(kappa, dtype=float)
+    h = h0 + kappa * u
+    small = np.abs(kappa * u) < 1e-9
+    k = np.where(small, 1.0, kappa)
+    # the arc's chord (exact); a straight line (or a vanishing turn) by its first terms
+    dx = np.where(small, u * np.cos(h0 + 0.5 * kappa * u), (np.sin(h) - math.sin(h0)) / k)
+    dy = np.where(small, u * np.sin(h0 + 0.5 * kappa * u), (math.cos(h0) - np.cos(h)) / k)
+    return np.stack([p0[0] + dx, p0[1] + dy], axis=-1)
+
+
+PROJECT_WINDOW = 2.0
+"""Half-width [m] of arc length around the estimate that a projection on a piecewise path
+searches (a robot near a crossing of a figure-eight keeps its own branch)."""
+PROJECT_STEP = 0.01
+"""Spacing [m] of the projection's coarse samples (refined by Newton steps)."""
+
+
+class PiecewisePath:
+    """A path made of lines and circular arcs, traversed at constant ``speed`` along its arc
+    length ``s = speed * t`` (``s = 0`` at ``t = 0``): the base of the line, polyline and
+    figure-eight paths (module docstring). Heading and position are continuous; the
+    curvature is piecewise constant.
+
+    An open path (``periodic`` False) continues beyond its ends along the tangent there
+    (straight, for ``s < 0`` and ``s > length``); a periodic one repeats every ``length``.
+
+    Args:
+        kind: Its ``[path] kind``.
+        segments: The pieces in order, each starting where the last ends.
+        speed: Speed along the path [m/s] (> 0).
+        periodic: Whether the path closes on itself (position and heading mod 2 pi).
+        params: The ``[path]`` table that rebuilds it (:meth:`as_dict`).
+    """
+
+    def __init__(self, kind: str, segments: Sequence[Segment], speed: float, periodic: bool,
+                 params: dict[str, object]) -> None:
+        self.kind = kind
+        self.segments = tuple(segments)
+        self.speed = float(speed)
+        self.periodic = bool(periodic)
+        self._params = dict(params)
+        self._s0 = np.array([sg.s0 for sg in self.segments])
+        self._p0 = np.array([sg.p0 for sg in self.segments])
+        self._h0 = np.array([sg.h0 for sg in self.segments])
+        self._k = np.array([sg.kappa for sg in self.segments])
+        last = self.segments[-1]
+        self.length = float(last.s0 + last.length)
+        self._end_p, self._end_h = last.end
+        self.turn = self._end_h - self.segments[0].h0   # heading gained over the whole path
+
+    # -- arc length ---------------------------------------------------------------------
+    @property
+    def min_radius(self) -> float:
+        """Smallest radius of curvature [m] (inf for straight paths)."""
+        k = [abs(sg.kappa) for sg in self.segments if sg.kappa != 0.0 and sg.length > 0.0]
+        return 1.0 / max(k) if k else math.inf
+
+    @property
+    def lap_length(self) -> float | None:
+        """Length of one lap [m] of a periodic path (None for an open one)."""
+        return self.length if self.periodic else None
+
+    def s_of(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Arc length [m] at time ``t`` [s]: ``speed * t``."""
+        return self.speed * np.asarray(t, dtype=float)
+
+    def _locate(self, s: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.intp],
+                                                      NDArray[np.float64],
+                                                      NDArray[np.float64]]:
+        """``(u, idx, laps, extra)``: the segment ``idx`` and the arc length ``u`` in it
+        of ``s``; ``laps`` the whole laps before (periodic), ``extra`` the straight
+        continuation beyond an open path's ends (< 0 before the start, > 0 after the end)."""
+        s = np.asarray(s, dtype=float)
+        laps = np.zeros_like(s)
+        extra = np.zeros_like(s)
+        if self.periodic:
+            laps = np.floor(s / self.length)
+            s = s - laps * self.length
+        else:
+            extra = np.where(s < 0.0, s, np.where(s > self.length, s - self.length, 0.0))
+            s = np.clip(s, 0.0, self.length)
+        idx = np.clip(np.searchsorted(self._s0, s, side="right") - 1, 0, len(self.segments) - 1)
+        return s - self._s0[idx], idx, laps, extra
+
+    def _heading_s(self, s: ArrayLike) -> NDArray[np.float64]:
+        u, idx, laps, _ = self._locate(np.asarray(s, dtype=float))
+        return self._h0[idx] + self._k[idx] * u + laps * self.turn
+
+    def _point_s(self, s: ArrayLike) -> NDArray[np.float64]:
+        u, idx, _, extra = self._locate(np.asarray(s, dtype=float))
+        p = np.empty(np.shape(u) + (2,))
+        for k in np.unique(idx):
+            m = idx == k
+            p[m] = _segment_point((float(self._p0[k, 0]), float(self._p0[k, 1])),
+                                  float(self._h0[k]), float(self._k[k]), u[m])
+        h = self._h0[idx] + self._k[idx] * u
+        return p + extra[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
+
+    def _kappa_s(self, s: ArrayLike) -> NDArray[np.float64]:
+        u, idx, _, extra = self._locate(np.asarray(s, dtype=float))
+        return np.where(extra != 0.0, 0.0, self._k[idx])
+
+    # -- the path point (the Path protocol) ---------------------------------------------
+    def point(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Path point (x, y) [m] at time ``t`` [s]: (2,) or (..., 2)."""
+        return self._point_s(self.s_of(t))
+
+    def heading(self, t: ArrayLike, *, wrap: bool = True) -> FloatOrArray:
+        """Yaw [rad] of the tangent at ``t`` (``wrap``: to ``[-pi, pi)``; else continuous)."""
+        h = self._heading_s(self.s_of(t))
+        return wrap_angle(h) if wrap else _scalar_or(h)
+
+    def tangent(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Unit vector along the direction of travel, (2,) or (..., 2)."""
+        h = self._heading_s(self.s_of(t))
+        return np.stack([np.cos(h), np.sin(h)], axis=-1)
+
+    def left(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Unit vector to the left of travel (the tangent turned by +90 deg)."""
+        h = self._heading_s(self.s_of(t))
+        return np.stack([-np.sin(h), np.cos(h)], axis=-1)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Velocity [m/s] of the path point: ``speed * tangent``."""
+        return self.speed * self.tangent(t)
+
+    def curvature_at(self, t: ArrayLike) -> FloatOrArray:
+        """Signed curvature [1/m] at ``t`` (> 0 turning left; 0 on lines and beyond the
+        ends of an open path)."""
+        return _scalar_or(self._kappa_s(self.s_of(t)))
+
+    def heading_rate(self, t: ArrayLike) -> FloatOrArray:
+        """Yaw rate [rad/s] of the path frame: ``speed * curvature``."""
+        return _scalar_or(self.speed * self._kappa_s(self.s_of(t)))
+
+    def body_pose(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Planar pose (x [m], y [m], yaw [rad]) of the path frame: (3,) or (..., 3)."""
+        p = self.point(t)
+        yaw = np.asarray(self.heading(t))
+        return np.concatenate([p, yaw[..., None]], axis=-1)
+
+    def offset_point(self, t: ArrayLike, lateral_offset: float,
+                     longitudinal_offset: float = 0.0) -> NDArray[np.float64]:
+        """A point fixed in the path frame: ``point + lon * tangent + lat * left`` [m]."""
+        return (self.point(t) + float(longitudinal_offset) * self.tangent(t)
+                + float(lateral_offset) * self.left(t))
+
+    def side_track(self, t: ArrayLike, lateral_offset: float) -> NDArray[np.float64]:
+        """Point of the side track ``lateral_offset`` [m] to the left at ``t``: ``point(t) +
+        lateral_offset * left(t)``, exactly normal to the tangent (the parallel curve)."""
+        return self.offset_point(t, lateral_offset)
+
+    def arc_length(self, t: ArrayLike, lateral_offset: float = 0.0) -> FloatOrArray:
+        """Distance [m] along the path by ``t`` (``speed * t``; the side tracks of a
+        curved path are longer or shorter: only ``lateral_offset = 0`` is supported)."""
+        if lateral_offset != 0.0:
+            raise ValueError("arc_length of a side track of a piecewise path is not defined "
+                             "in closed form; use lateral_offset = 0")
+        return _scalar_or(self.s_of(t))
+
+    # -- projection -----------------------------------------------------------------------
+    def _project_s(self, q: NDArray[np.float64], s_near: float) -> float:
+        """Arc length of the foot of the normal from ``q`` (2,), the nearest within
+        :data:`PROJECT_WINDOW` of ``s_near`` (coarse samples, then Newton on
+        ``(q - c(s)) . T(s) = 0``)."""
+        w = PROJECT_WINDOW if not self.periodic else min(PROJECT_WINDOW, 0.5 * self.length)
+        n = int(2.0 * w / PROJECT_STEP) + 1
+        ss = s_near + np.linspace(-w, w, n)
+        d = self._point_s(ss) - q
+        k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
+        s = float(ss[k])
+        lo, hi = float(ss[max(k - 1, 0)]), float(ss[min(k + 1, n - 1)])
+        for _ in range(4):
+            c = self._point_s(np.asarray(s))
+            h = float(self._heading_s(np.asarray(s)))
+            kap = float(self._kappa_s(np.asarray(s)))
+            r = q - c
+            f = r[0] * math.cos(h) + r[1] * math.sin(h)
+            df = -1.0 + kap * (-r[0] * math.sin(h) + r[1] * math.cos(h))
+            if df > -1e-6:
+                break
+            s = min(max(s - f / df, lo), hi)
+        return s
+
+    def progress_time(self, point: ArrayLike, t_near: float) -> float:
+        """The path time [s] whose path normal passes through ``point`` (the nearest such
+        time within :data:`PROJECT_WINDOW` / ``speed`` of ``t_near``)."""
+        q = _points(np.asarray(point, dtype=float)[:2], "progress_time")
+        return self._project_s(q, float(self.s_of(t_near))) / self.speed
+
+    def side_closest(self, points: ArrayLike, lateral_offset: float, t_near: float
+                     ) -> NDArray[np.float64]:
+        """The point (2,) of the side track ``lateral_offset`` nearest ``points`` (2,),
+        searched near path time ``t_near``."""
+        t = self.progress_time(points, t_near)
+        return np.asarray(self.side_track(t, lateral_offset))
+
+    def side_point(self, t: ArrayLike, lateral_offset: float,
+                   longitudinal_offset: float = 0.0) -> NDArray[np.float64]:
+        """The point of the side track on the path normal through :meth:`offset_point`: the
+        desired position of a wheel/foot ``longitudinal_offset`` ahead of the body centre.
+        (2,) (scalar ``t`` only)."""
+        t = float(np.asarray(t))
+        q = np.asarray(self.offset_point(t, lateral_offset, longitudinal_offset))
+        return self.side_closest(q, lateral_offset, t + float(longitudinal_offset) / self.speed)
+
+    def track(self, point: ArrayLike, lateral_offset: float, t_near: float
+              ) -> tuple[float, float]:
+        """``(heading [rad], steer [m])`` of a wheel at ``point`` on its side track: the
+        tangent's yaw at the foot of the normal through ``point`` and ``lateral_offset -
+        d``, ``d`` the point's offset to the left of the path (positive: steer left)."""
+        q = np.asarray(point, dtype=float)[:2]
+        s = self._project_s(q, float(self.s_of(t_near)))
+        h = float(self._heading_s(np.asarray(s)))
+        r = q - self._point_s(np.asarray(s))
+        d = -r[0] * math.sin(h) + r[1] * math.cos(h)
+        return h, float(lateral_offset) - d
+
+    def lateral_errors(self, points: ArrayLike, lateral_offset: float, t0: float = 0.0
+                       ) -> NDArray[np.float64]:
+        """Signed distance [m] of each of ``points`` (N, 2), a trajectory in time order, to
+        the left of its side track (projections followed from path time ``t0``)."""
+        p = _points(points, "lateral_errors")
+        out = np.empty(p.shape[0])
+        s = float(self.s_of(t0))
+        for i, q in enumerate(p):
+            s = self._project_s(q, s)
+            h = float(self._heading_s(np.asarray(s)))
+            r = q - self._point_s(np.asarray(s))
+            out[i] = -r[0] * math.sin(h) + r[1] * math.cos(h) - float(lateral_offset)
+        return out
+
+    def progress(self, points: ArrayLike, t0: float = 0.0) -> NDArray[np.float64]:
+        """Arc length [m] of the projection of each of ``points`` (N, 2) (a trajectory in
+        time order, followed from path time ``t0``)."""
+        p = _points(points, "progress")
+        out = np.empty(p.shape[0])
+        s = float(self.s_of(t0))
+        for i, q in enumerate(p):
+            s = out[i] = self._project_s(q, s)
+        return out
+
+    def bounds(self, t_end: float) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` [m] of the path points over ``[0, t_end]`` s."""
+        n = max(int(float(self.s_of(t_end)) / 0.05), 1) + 1
+        p = self.point(np.linspace(0.0, float(t_end), min(n, 200001)))
+        return (float(p[:, 0].min()), float(p[:, 0].max()), float(p[:, 1].min()),
+                float(p[:, 1].max()))
+
+    def as_dict(self) -> dict[str, object]:
+        """The ``[path]`` table that rebuilds this path (run.json's ``path``)."""
+        return dict(self._params)
+
+
+def _bad(cls: str, field: str, message: str, value: object) -> ScenarioError:
+    return ScenarioError(message, cls, field, value)
+
+
+def _check_speed(cls: str, speed: object) -> float:
+    if not _is_real(speed) or not 0.0 < float(speed) <= MAX_SPEED:  # type: ignore[arg-type]
+        raise _bad(cls, "speed", f"must be a finite number in (0, {MAX_SPEED}] m/s, got "
+                   f"{speed!r}", speed)
+    return float(speed)  # type: ignore[arg-type]
+
+
+def _check_xy(cls: str, field: str, p: object) -> tuple[float, float]:
+    if (not isinstance(p, (tuple, list, np.ndarray)) or len(p) != 2
+            or not all(_is_real(v) and abs(float(v)) <= MAX_COORD for v in p)):
+        raise _bad(cls, field, f"expected (x, y) [m] with |x|, |y| <= {MAX_COORD}, got {p!r}",
+                   p)
+    return (float(p[0]), float(p[1]))
+
+
+class LinePath(PiecewisePath):
+    """A straight line from ``start`` with yaw ``heading`` [rad], at ``speed`` [m/s]
+    (an open path: it continues without end; heading constant, curvature 0)."""
+
+    def __init__(self, start: Sequence[float] = (0.0, 0.0), heading: float = 0.0,
+                 speed: float = DEFAULT_SPEED) -> None:
+        p0 = _check_xy("LinePath", "start", start)
+        if not _is_real(heading) or abs(float(heading)) > 2.0 * math.pi:
+            raise _bad("LinePath", "heading", f"must be a finite angle in [-2 pi, 2 pi] rad, "
+                       f"got {heading!r}", heading)
+        v = _check_speed("LinePath", speed)
+        super().__init__("line", [Segment(0.0, p0, float(heading), 0.0, 0.0)], v, False,
+                         dict(kind="line", start=list(p0), heading=float(heading), speed=v))
+
+
+class PolylinePath(PiecewisePath):
+    """Straight segments through ``waypoints`` joined by circular fillets of radius
+    ``fillet_radius`` [m] tangent to both segments at each inner waypoint (the heading is
+    continuous: the robot turns on an arc, never on the spot; the path passes inside each
+    inner waypoint, by ``r (1/cos(phi/2) - 1)`` for a turn of ``phi``). It starts at the
+    first waypoint heading to the second and continues straight past the last one."""
+
+    def __init__(self, waypoints: Sequence[Sequence[float]], fillet_radius: float = 0.5,
+                 speed: float = DEFAULT_SPEED) -> None:
+        cls = "PolylinePath"
+        if not isinstance(waypoints, (list, tuple, np.ndarray)) or not (
+                2 <= len(waypoints) <= MAX_WAYPOINTS):
+            raise _bad(cls, "waypoints", f"expected 2 to {MAX_WAYPOINTS} points (x, y), got "
+                       f"{waypoints!r}", waypoints)
+        pts = [_check_xy(cls, f"waypoints[{k}]", w) for k, w in enumerate(waypoints)]
+        if not _is_real(fillet_radius) or not 0.0 < float(fillet_radius) <= MAX_RADIUS:
+            raise _bad(cls, "fillet_radius", f"must be a finite number in (0, {MAX_RADIUS}] m, "
+                       f"got {fillet_radius!r}", fillet_radius)
+        r = float(fillet_radius)
+        v = _check_speed(cls, speed)
+        P = np.array(pts)
+        d = np.diff(P, axis=0)
+        lens = np.hypot(d[:, 0], d[:, 1])
+        for k, n in enumerate(lens):
+            if n < 1e-6:
+                raise _bad(cls, f"waypoints[{k + 1}]", f"repeats waypoints[{k}] {pts[k]}: "
+                           "consecutive waypoints must differ", pts[k + 1])
+        head = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        turn = np.diff(head)
+        tan_len = np.zeros(len(pts))           # fillet tangent length at each waypoint
+        for k, phi in enumerate(turn, start=1):
+            if abs(phi) > MAX_TURN:
+                raise _bad(cls, f"waypoints[{k}]", f"turns by {math.degrees(phi):.1f} deg "
+                           f"(at most {math.degrees(MAX_TURN):.0f} deg: a path cannot "
+                           "reverse)", pts[k])
+            tan_len[k] = r * math.tan(0.5 * abs(phi))
+        for k, n in enumerate(lens):
+            if tan_len[k] + tan_len[k + 1] > n * (1.0 + 1e-12):
+                raise _bad(cls, "fillet_radius", f"fillets of radius {r!r} m do not fit on "
+                           f"the segment waypoints[{k}] -> waypoints[{k + 1}] ({n:.4g} m long, "
+                           f"the fillets need {tan_len[k] + tan_len[k + 1]:.4g} m)", r)
+        segs: list[Segment] = []
+        s = 0.0
+        p: tuple[float, float] = pts[0]
+        for k in range(len(lens)):
+            h = float(head[k])
+            straight = float(lens[k] - tan_len[k] - tan_len[k + 1])
+            segs.append(Segment(s, p, h, max(straight, 0.0), 0.0))
+            p, _ = segs[-1].end
+            s += segs[-1].length
+            if k + 1 < len(lens) and turn[k] != 0.0:
+                phi = float(turn[k])
+                segs.append(Segment(s, p, h, r * abs(phi), math.copysign(1.0 / r, phi)))
+                p, _ = segs[-1].end
+                s += segs[-1].length
+        super().__init__("polyline", segs, v, False,
+                         dict(kind="polyline", waypoints=[list(w) for w in pts],
+                              fillet_radius=r, speed=v))
+
+
+class FigureEightPath(PiecewisePath):
+    """A figure-eight: two lobe circles of radius ``radius`` [m] whose centres lie
+    ``separation`` [m] (>= radius) either side of ``center`` along the axis of yaw
+    ``axis_heading`` [rad], joined by the two straight lines through ``center`` tangent to
+    both (they cross at ``center`` at the angle ``2 asin(radius / separation)``;
+    ``separation = radius`` gives two circles touching at ``center``).
+
+    It starts at ``center`` heading along the axis rotated by ``-direction * asin(r/d)``;
+    ``direction = +1`` turns left (counter-clockwise) round the first lobe (the one ahead on
+    the axis), then right round the other. One lap: ``4 l + 2 r (pi + 2 beta)`` with ``l =
+    sqrt(d^2 - r^2)``, ``beta = asin(r/d)``; the net heading change per lap is 0."""
+
+    def __init__(self, center: Sequence[float] = (0.0, 0.0), radius: float = 1.5,
+                 separation: float = 2.0, axis_heading: float = 0.0, direction: int = 1,
+                 speed: float = DEFAULT_SPEED) -> None:
+        cls = "FigureEightPath"
+        c = _check_xy(cls, "center", center)
+        if not _is_real(radius) or not 0.0 < float(radius) <= MAX_RADIUS:
+            raise _bad(cls, "radius", f"must be a finite number in (0, {MAX_RADIUS}] m, got "
+                       f"{radius!r}", radius)
+        R = float(radius)
+        if not _is_real(separation) or not R <= float(separation) <= MAX_RADIUS:
+            raise _bad(cls, "separation", f"must be a finite number in [radius = {R!r}, "
+                       f"{MAX_RADIUS}] m (the lobes may touch, not overlap), got "
+                       f"{separation!r}", separation)
+        D = float(separation)
+        if not _is_real(axis_heading) or abs(float(axis_heading)) > 2.0 * math.pi:
+            raise _bad(cls, "axis_heading", f"must be a finite angle in [-2 pi, 2 pi] rad, "
+                       f"got {axis_heading!r}", axis_heading)
+        if isinstance(direction, bool) or direction not in (1, -1):
+            raise _bad(cls, "direction", f"must be +1 (first lobe to the left) or -1, got "
+                       f"{direction!r}", direction)
+        v = _check_speed(cls, speed)
+        beta = math.asin(min(R / D, 1.0))
+        half = math.sqrt(max(D * D - R * R, 0.0))      # centre -> tangent point
+        arc = R * (math.pi + 2.0 * beta)
+        k = direction / R
+        segs: list[Segment] = []
+        s, p, h = 0.0, c, float(axis_heading) - direction * beta
+        for length, kap in ((half, 0.0), (arc, k), (2.0 * half, 0.0), (arc, -k), (half, 0.0)):
+            segs.append(Segment(s, p, h, length, kap))
+            p, h = segs[-1].end
+            s += length
+        super().__init__("figure_eight", segs, v, True,
+                         dict(kind="figure_eight", center=list(c), radius=R, separation=D,
+                              axis_heading=float(axis_heading), direction=int(direction),
+                              speed=v))
+        self.center = c
+        self.radius = R
+        self.separation = D
+        self.direction = int(direction)
+        self.crossing_angle = 2.0 * beta
+        """Angle [rad] between the two straight lines at the crossing."""
+
+
+@runtime_checkable
+class Path(Protocol):
+    """What a reference path offers (implemented by :class:`CirclePath` and the
+    :class:`PiecewisePath` kinds). Times [s], lengths [m], angles [rad], in W; the path
+    point moves at constant ``speed`` along its arc length; ``left`` is the tangent turned
+    by +90 deg; a side track ``lateral_offset`` to the left is ``point + lat * left``."""
+
+    kind: str
+
+    @property
+    def speed(self) -> float: ...
+    @property
+    def min_radius(self) -> float: ...
+    @property
+    def lap_length(self) -> float | None: ...
+    def point(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def heading(self, t: ArrayLike, *, wrap: bool = True) -> FloatOrArray: ...
+    def heading_rate(self, t: ArrayLike) -> FloatOrArray: ...
+    def curvature_at(self, t: ArrayLike) -> FloatOrArray: ...
+    def tangent(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def left(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def body_pose(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def offset_point(self, t: ArrayLike, lateral_offset: float,
+                     longitudinal_offset: float = 0.0) -> NDArray[np.float64]: ...
+    def side_track(self, t: ArrayLike, lateral_offset: float) -> NDArray[np.float64]: ...
+    def side_point(self, t: ArrayLike, lateral_offset: float,
+                   longitudinal_offset: float = 0.0) -> NDArray[np.float64]: ...
+    def side_closest(self, points: ArrayLike, lateral_offset: float,
+                     t_near: float) -> NDArray[np.float64]: ...
+    def progress_time(self, point: ArrayLike, t_near: float) -> float: ...
+    def track(self, point: ArrayLike, lateral_offset: float, t_near: float
+              ) -> tuple[float, float]: ...
+    def bounds(self, t_end: float) -> tuple[float, float, float, float]: ...
+    def as_dict(self) -> dict[str, object]: ...
+
+
+def path_from_config(fields: Fields) -> Path:
+    """Build the reference path from a ``[path]`` table (keys and ranges: module docstring).
 
     Args:
         fields: The ``[path]`` table (e.g. ``scenario_fields.table("path")``); re-read with
             ``error=ScenarioError`` so every error names the file and the field.
 
     Raises:
-        ScenarioError: on a missing, unknown or bad field.
+        ScenarioError: on a missing, unknown or bad field, or a polyline whose fillets do
+            not fit (naming ``path.fillet_radius`` or the waypoint).
     """
     f = Fields(fields.data, fields.source, fields.path, ScenarioError)
-    f.str("kind", "circle", choices=PATH_KINDS)
+    kind = f.str("kind", "circle", choices=PATH_KINDS)
     scale = math.pi / 180.0 if f.str("angle_unit", "rad", choices=("rad", "deg")) == "deg" \
         else 1.0
-    radius = f.float("radius", 2.5, min=0.0, strict_min=True, max=MAX_RADIUS, unit="m")
-    period = f.float("period", 400.0, min=0.0, strict_min=True, max=MAX_PERIOD, unit="s")
-    center: Sequence[float] = f.vector("center", [0.0, 0.0], length=2, min=-MAX_COORD,
-                                       max=MAX_COORD, unit="m")
+    unit = "deg" if scale != 1.0 else "rad"
+    turn = 360.0 if scale != 1.0 else 2.0 * math.pi   # one turn, in the table's unit
+    path: Path
+    try:
+        if kind == "circle":
+            radius = f.float("radius", 2.5, min=0.0, strict_min=True, max=MAX_RADIUS, unit="m")
+            period = f.float("period", 400.0, min=0.0, strict_min=True, max=MAX_PERIOD,
+                             unit="s")
+            center: Sequence[float] = f.vector("center", [0.0, 0.0], length=2,
+                                               min=-MAX_COORD, max=MAX_COORD, unit="m")
+            direction = _direction(f)
+            start = f.float("start_angle", -math.pi / 2.0 / scale, min=-turn, max=turn,
+                            unit=unit) * scale
+            path = CirclePath((center[0], center[1]), radius, period, start, direction)
+        elif kind == "line":
+            start_p = f.vector("start", [0.0, 0.0], length=2, min=-MAX_COORD, max=MAX_COORD,
+                               unit="m")
+            heading = f.float("heading", 0.0, min=-turn, max=turn, unit=unit) * scale
+            path = LinePath(start_p, heading, _speed(f))
+        elif kind == "polyline":
+            raw = f.data.get("waypoints")
+            n = len(raw) if isinstance(raw, list) else 0
+            if not isinstance(raw, list) or not 2 <= n <= MAX_WAYPOINTS:
+                raise f.fail("waypoints", f"expected a list of 2 to {MAX_WAYPOINTS} points "
+                             f"[x, y] [m], got {raw!r}", raw)
+            wps = f.matrix("waypoints", (n, 2), min=-MAX_COORD, max=MAX_COORD, unit="m")
+            fillet = f.float("fillet_radius", 0.5, min=0.0, strict_min=True, max=MAX_RADIUS,
+                             unit="m")
+            path = PolylinePath(wps, fillet, _speed(f))
+        else:  # figure_eight
+            center = f.vector("center", [0.0, 0.0], length=2, min=-MAX_COORD, max=MAX_COORD,
+                              unit="m")
+            radius = f.float("radius", 1.5, min=0.0, strict_min=True, max=MAX_RADIUS, unit="m")
+            sep = f.float("separation", max(2.0, radius), min=radius, max=MAX_RADIUS, unit="m")
+            axis = f.float("axis_heading", 0.0, min=-turn, max=turn, unit=unit) * scale
+            path = FigureEightPath(center, radius, sep, axis, _direction(f), _speed(f))
+    except ScenarioError as exc:
+        if exc.source in ("LinePath", "PolylinePath", "FigureEightPath", "CirclePath"):
+            raise f.fail(exc.field or "kind", bare_message(exc), exc.value) from None
+        raise
+    f.check_unknown()
+    return path
+
+
+def path_from_dict(data: dict[str, object], source: str = "run.json") -> Path:
+    """Rebuild a path from its :meth:`Path.as_dict` table (e.g. ``run.json["path"]``;
+    other keys, such as ``track_width``, are ignored)."""
+    keep = {k: v for k, v in data.items() if k in _PATH_KEYS}
+    return path_from_config(Fields(keep, source, "path", ScenarioError))
+
+
+def _direction(f: Fields) -> int:
     direction = f.int("direction", 1)
     if direction not in (1, -1):
         raise f.fail("direction", f"must be 1 (counter-clockwise) or -1 (clockwise), got "
                      f"{direction!r}", direction)
-    turn = 360.0 if scale != 1.0 else 2.0 * math.pi   # one turn, in the table's unit
-    start = f.float("start_angle", -math.pi / 2.0 / scale, min=-turn, max=turn,
-                    unit="deg" if scale != 1.0 else "rad") * scale
-    f.check_unknown()
-    return CirclePath((center[0], center[1]), radius, period, start, direction)
+    return direction
+
+
+def _speed(f: Fields) -> float:
+    return f.float("speed", DEFAULT_SPEED, min=0.0, strict_min=True, max=MAX_SPEED, unit="m/s")
+
+
+_PATH_KEYS = ("kind", "angle_unit", "radius", "period", "center", "direction", "start_angle",
+              "start", "heading", "speed", "waypoints", "fillet_radius", "separation",
+              "axis_heading")

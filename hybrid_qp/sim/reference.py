@@ -11,7 +11,9 @@ map's slope; ``E`` = minus the gap of its contact above the map, the contact bei
 lowest point, the one the plant has (:mod:`hybrid_qp.sim.plant.clearance`), not the leg-end
 origin, which on a slope sits off the rim contact; the same height feedback holds walking's
 stance feet on the ground); its heading
-follows the tangent of its own circle with a lateral correction ``atan(k_lat * radial_error)``
+follows the tangent of its own side track (:meth:`hybrid_qp.sim.path.Path.track`: the
+track's tangent at the foot of the normal through the wheel) with a lateral correction
+``atan(k_lat * steer)``, ``steer`` the track's offset to the left of the wheel
 (steering through the shoulders: no lateral wheel slip is commanded); the heading error fed
 back is clipped to ``max_heading_error`` so that a wheel left misaligned by a walk is
 steered onto its tangent at ``kappa * max_heading_error`` rather than at a rate beyond the
@@ -40,7 +42,7 @@ from hybrid_qp.partition import (
 )
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.gait import GaitPhase
-from hybrid_qp.sim.path import CirclePath, wrap_angle
+from hybrid_qp.sim.path import Path, wrap_angle
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.terrain import Terrain
 
@@ -62,7 +64,7 @@ class ReferenceContext:
         max_heading_error: Largest wheel heading error fed back [rad].
     """
 
-    path: CirclePath
+    path: Path
     terrain_map: Terrain
     lateral: dict[str, float]
     longitudinal: dict[str, float]
@@ -93,7 +95,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
                                                                 dict[str, np.ndarray]]:
     """``(Y_rate, E, desired_points)`` for the partition of ``system``.
 
-    ``desired_points`` maps each leg to its desired (2,) point on its side circle (for logs).
+    ``desired_points`` maps each leg to its desired (2,) point on its side track (for logs).
     """
     part: PhasePartition = system.part
     rates: dict[str, float] = {}
@@ -101,7 +103,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     path = ctx.path
     base = T_world_B.translation
     poses = leg_end_poses(model, qj, T_world_B)
-    yaw_rate = path.direction * path.omega
+    yaw_rate = float(path.heading_rate(t))
     zero = np.zeros(3)
     des_pts: dict[str, np.ndarray] = {}
     clear: np.ndarray | None = None  # contact clearances above the map, when needed
@@ -139,13 +141,8 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
             e = np.array([0.0, 0.0, -float(clear[i])])
             # heading of the rolling axis x_E towards the tangent of its circle
-            c = np.asarray(path.center)
-            rad = p[:2] - c
-            dist = float(np.hypot(*rad))
-            tang = path.direction * np.array([-rad[1], rad[0]]) / max(dist, 1e-9)
-            radial_err = dist - path.side_radius(lat)
-            psi_t = math.atan2(tang[1], tang[0]) + path.direction * math.atan(
-                ctx.k_lat * radial_err)
+            psi_track, steer = path.track(p[:2], lat, t + ctx.longitudinal[leg] / path.speed)
+            psi_t = psi_track + math.atan(ctx.k_lat * steer)
             xE = R[:, 0]
             psi_E = math.atan2(xE[1], xE[0])
             err = float(wrap_angle(psi_t - psi_E))

@@ -33,7 +33,7 @@ flags stay the carrying ones (metrics: ``rocking_steps``).
 
 Path time. In rolling the reference runs along the path at its own speed (``t_path``
 advances with the clock); in walking the robot sets its own pace, so ``t_path`` is its
-progress (:meth:`CirclePath.progress_time` of the body), and the rolling that follows
+progress (:meth:`hybrid_qp.sim.path.Path.progress_time` of the body), and the rolling that follows
 resumes from where the robot is, not from where the clock is.
 """
 
@@ -60,6 +60,7 @@ from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.faults import inject_solver_faults
 from hybrid_qp.sim.gait import CrawlGait, GaitPhase, ModeSwitcher, support_plane_attitude
 from hybrid_qp.sim.mujoco.options import MujocoOptions
+from hybrid_qp.sim.path import Path as ReferencePath
 from hybrid_qp.sim.plant import PhysicsSample, Plant, PlantOptions, PlantState
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.reference import ReferenceContext, build_reference, leg_end_poses
@@ -75,13 +76,14 @@ TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
 EXTENT_MARGIN = 1.5     # [m] the MuJoCo height field reaches this far beyond the path circle
 
 
-def path_extent(path: Any, margin: float = EXTENT_MARGIN) -> tuple[float, float, float, float]:
-    """``(x_min, x_max, y_min, y_max)`` [m]: the square around the path's circle, widened by
-    ``margin`` (the robot's half length and track width with room to stray): where the
+def path_extent(path: ReferencePath, margin: float = EXTENT_MARGIN, t_end: float = 0.0
+                ) -> tuple[float, float, float, float]:
+    """``(x_min, x_max, y_min, y_max)`` [m]: the box around the path (a circle: its whole
+    square; another path: its points over ``[0, t_end]`` s, :meth:`Path.bounds`), widened
+    by ``margin`` (the robot's half length and track width with room to stray): where the
     MuJoCo plant's terrain height field is sampled."""
-    cx, cy = path.center
-    r = path.radius + margin
-    return (cx - r, cx + r, cy - r, cy + r)
+    x0, x1, y0, y1 = path.bounds(t_end)
+    return (x0 - margin, x1 + margin, y0 - margin, y1 + margin)
 
 
 def resolve_partitions(spec: str, robot: str, model: KinematicsModel) -> Partitions:
@@ -171,7 +173,7 @@ class Simulation:
             from hybrid_qp.sim.mujoco.plant import MujocoPlant  # needs mujoco only here
 
             opts = replace(scenario.plant.mujoco or MujocoOptions(),
-                           extent=path_extent(scenario.path))
+                           extent=path_extent(scenario.path, t_end=scenario.duration))
             try:
                 self.plant = MujocoPlant(self.model, scenario.terrain.true, opts, faults)
             except ImportError as exc:
@@ -185,6 +187,13 @@ class Simulation:
         self.nominal_B = {li.limb.name: m.T_B_E(m.limbs.index(li), m.q0).translation.copy()
                           for li in m.legs}
         lateral = {k: float(v[1]) for k, v in self.nominal_B.items()}
+        widest = max(lateral, key=lambda k: abs(lateral[k]))
+        if not abs(lateral[widest]) < scenario.path.min_radius:
+            raise ScenarioError(f"the side track of {widest} ({lateral[widest]:+.4g} m to the "
+                                f"left of the path) needs a radius of curvature above "
+                                f"{abs(lateral[widest]):.4g} m; the path's smallest is "
+                                f"{scenario.path.min_radius:.4g} m", scenario.source, "path",
+                                scenario.path.as_dict())
         self.ctx = ReferenceContext(
             path=scenario.path, terrain_map=scenario.terrain.planned, lateral=lateral,
             longitudinal={k: float(v[0]) for k, v in self.nominal_B.items()},
@@ -213,9 +222,7 @@ class Simulation:
         return dict(scenario=sc.name, scenario_file=sc.source, formulation=self.formulation.name,
                     formulation_file=self.formulation.source, robot=sc.robot, dt=sc.dt,
                     status=status, legs=self.legs, leg_sides=sides,
-                    path=dict(kind="circle", center=list(sc.path.center), radius=sc.path.radius,
-                              period=sc.path.period, direction=sc.path.direction,
-                              start_angle=sc.path.start_angle, track_width=self.track_width),
+                    path=dict(sc.path.as_dict(), track_width=self.track_width),
                     gait_order=list(sc.gait.order), gait_cycle=sc.gait.cycle,
                     terrain=sc.terrain_spec, faults=sc.faults.as_dict(),
                     plant=sc.plant.as_dict(),

@@ -10,9 +10,11 @@ value and the range)::
     duration = 400.0          # [s], a whole multiple of dt (1e-9 relative), >= 1 step,
                               # at most MAX_STEPS = 1e7 steps (planned_steps)
     dt = 0.01                 # control period [s], [1e-5, 1]
-    initial_mode = "rolling"  # "rolling" | "walking"
-    [path]       kind = "circle", radius, period, center, direction, start_angle
-                 (keys and ranges: sim/path.py)
+    initial_mode = "rolling"  # "rolling" | "walking" (default: rolling for a robot whose
+                              # legs all end in wheels, else walking; a robot with a
+                              # point foot asked to roll is an error)
+    [path]       kind = "circle" | "line" | "polyline" | "figure_eight" (keys and ranges
+                 per kind: sim/path.py)
     [terrain]    kind = "flat" | "bumps" | "annulus_bumps" | "grid" (registered kinds:
                  sim/terrain/config.py, whose modules give their ranges), map_error
     [gait]       cycle (0, 600] s, shift_fraction [0, 0.9], com_shift [0, 1],
@@ -23,14 +25,19 @@ value and the range)::
                  (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08):
                  see hybrid_qp/sim/gait.py and hybrid_qp/sim/swing.py
                  (stability-gated lift-off); order defaults to the robot file's
-                 gait_order (robot/description.py)
+                 gait_order (robot/description.py), else to the wave gait of the
+                 nominal footholds (sim/gait.py wave_order); com_shift to the robot
+                 file's com_shift, else to default_com_shift of the nominal footholds
+                 (sim/gait.py: 0.3 for a rectangle of four feet)
     [switching]  criterion = "support_plane" | "body" | "lookahead", a [0, (pi/2)^2]
                  rad^2, eps [0, a] rad^2 (or a_deg, eps_deg in [0, 90] deg: a =
                  radians(a_deg)^2), lookahead [0, 100] m, lookahead_threshold [0, 10] m,
-                 enabled
-    [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot's nominal
-                 height at q0), max_heading_error [0, pi/2] rad (0.1; the wheel heading
-                 error fed back, hybrid_qp.sim.reference)
+                 enabled (default: true for a robot whose legs all end in wheels;
+                 true for a robot that cannot roll is an error)
+    [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot file's
+                 body_height, else its nominal height at q0), max_heading_error
+                 [0, pi/2] rad (0.1; the wheel heading error fed back,
+                 hybrid_qp.sim.reference)
     [faults]     imu_noise_deg [0, 45] deg, wheel_slip [0, 1) (fraction of rotation lost),
                  wheel_slip_noise [0, 1], seed [0, 2^32 - 1],
                  [faults.stuck_joint] joint = "leg2/knee" (a joint of the robot),
@@ -61,6 +68,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hybrid_qp.config import (
     MAX_SEED,
     Fields,
@@ -74,10 +83,12 @@ from hybrid_qp.config import (
 from hybrid_qp.control.base import FAULT_KINDS
 from hybrid_qp.exceptions import ConfigError, ScenarioError
 from hybrid_qp.robot.description import RobotDescription, load_description, read_gait_order
+from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.shipped import SCENARIO_DIRS, SCENARIOS_DIR, shipped_names
-from hybrid_qp.sim.gait import GaitConfig, SwitchConfig
+from hybrid_qp.sim.gait import GaitConfig, SwitchConfig, default_com_shift, wave_order
 from hybrid_qp.sim.mujoco.options import PlantConfig, plant_from_table
-from hybrid_qp.sim.path import CirclePath, path_from_config
+from hybrid_qp.sim.path import Path as ReferencePath
+from hybrid_qp.sim.path import path_from_config
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 from hybrid_qp.validity import ValidityThresholds
 
@@ -126,7 +137,7 @@ class Scenario:
     robot: str
     duration: float
     dt: float
-    path: CirclePath
+    path: ReferencePath
     terrain: TerrainMaps
     terrain_spec: dict[str, Any]
     gait: GaitConfig
@@ -196,18 +207,27 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     dt = f.float("dt", 0.01, min=MIN_DT, max=MAX_DT, unit="s")
     duration = f.float("duration")
     planned_steps(duration, dt, f.source, "duration")
-    initial = f.str("initial_mode", "rolling", choices=("rolling", "walking"))
+    initial = f.str("initial_mode", "rolling" if desc.can_roll else "walking",
+                    choices=("rolling", "walking"))
+    if initial == "rolling" and not desc.can_roll:
+        raise f.fail("initial_mode", f"robot {desc.name!r} has legs without wheels ("
+                     + ", ".join(lb.name for lb in desc.legs if lb.end.kind not in
+                                 ("wheel", "lockable_wheel"))
+                     + "): it cannot roll; use initial_mode = \"walking\"", initial)
     path = path_from_config(f.table("path", {"kind": "circle"}))
     tf = f.table("terrain", {"kind": "flat"})
     maps = terrain_maps_from_config(tf, base_dir)
     g = f.table("gait", {})
     legs = [lb.name for lb in desc.legs]
-    order = read_gait_order(g, "order", desc.gait_order, legs)
+    feet = _nominal_feet(desc)
+    order = read_gait_order(g, "order", desc.gait_order or wave_order(feet), legs)
     gait = GaitConfig(order=order,
                       cycle=g.float("cycle", 3.5, min=0.0, strict_min=True, max=MAX_CYCLE,
                                     unit="s"),
                       shift_fraction=g.float("shift_fraction", 0.5, min=0.0, max=0.9),
-                      com_shift=g.float("com_shift", 0.3, min=0.0, max=1.0),
+                      com_shift=g.float("com_shift", desc.com_shift if desc.com_shift is not None
+                                        else default_com_shift(feet, order),
+                                        min=0.0, max=1.0),
                       swing_height=g.float("swing_height", 0.03, min=0.0, max=1.0, unit="m"),
                       lift_margin=g.float("lift_margin", 0.05, min=-1.0, max=1.0),
                       max_wait=g.float("max_wait", 1.75, min=0.0, max=MAX_CYCLE, unit="s"),
@@ -243,13 +263,17 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
                              lookahead=s.float("lookahead", 0.6, min=0.0, max=100.0, unit="m"),
                              lookahead_threshold=s.float("lookahead_threshold", 0.04, min=0.0,
                                                          max=10.0, unit="m"),
-                             enabled=s.bool("enabled", True), initial_mode=initial)
+                             enabled=s.bool("enabled", desc.can_roll),
+                             initial_mode=initial)
+    if switching.enabled and not desc.can_roll:
+        raise s.fail("enabled", f"robot {desc.name!r} has legs without wheels: it cannot "
+                     "switch to rolling; set enabled = false (the default for it)", True)
     s.check_unknown(["a", "eps", "a_deg", "eps_deg", "criterion", "lookahead",
                      "lookahead_threshold", "enabled"])
     r = f.table("reference", {})
     k_lat = r.float("k_lat", 5.0, min=0.0, max=1e3, unit="1/m")
     bh = (r.float("body_height", min=0.0, strict_min=True, max=10.0, unit="m")
-          if r.has("body_height") else None)
+          if r.has("body_height") else desc.body_height)
     max_heading = r.float("max_heading_error", 0.1, min=0.0, max=math.pi / 2, unit="rad")
     r.check_unknown(["k_lat", "body_height", "max_heading_error"])
     faults = _faults(f.table("faults", {}), desc)
@@ -266,6 +290,14 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
                     source=str(source), validity=validity, plant=plant)
+
+
+def _nominal_feet(desc: RobotDescription) -> dict[str, np.ndarray]:
+    """Every leg's end position (3,) in B [m] at q0 (the geometry the gait defaults come
+    from)."""
+    m = KinematicsModel(desc)
+    return {li.limb.name: m.T_B_E(m.limbs.index(li), m.q0).translation.copy()
+            for li in m.legs}
 
 
 def _validity(v: Fields) -> ValidityThresholds:
