@@ -194,8 +194,8 @@ def test_gait_order_and_figure_legs():
     silo = load_description("silo4")
     assert silo.gait_order == ("leg1", "leg4", "leg2", "leg3")  # the paper's crawl order
     assert (silo.figures.cycle_leg, silo.figures.joints_leg) == ("leg2", "leg4")
-    rover = load_description("rover")  # neither given: the legs in file order, the last leg
-    assert rover.gait_order == ("lf", "lm", "lr", "rf", "rm", "rr")
+    rover = load_description("rover")  # neither given: no order (a scenario takes the wave
+    assert rover.gait_order is None    # gait of the nominal footholds), the last leg
     assert (rover.figures.cycle_leg, rover.figures.joints_leg) == ("rr", "rr")
     d = parse_description(_mini(gait_order=["c", "a", "b"],
                                 figures={"cycle_leg": "a", "joints_leg": "b"}))

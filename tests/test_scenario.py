@@ -9,10 +9,21 @@ from hybrid_qp.robot.description import load_description, robot_path
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
-def test_gait_order_defaults_to_the_robot_files(robot):
-    sc = parse_scenario({"duration": 1.0, "robot": robot})
-    assert sc.gait.order == load_description(robot).gait_order
+def test_gait_order_defaults_to_the_robot_files():
+    sc = parse_scenario({"duration": 1.0, "robot": "silo4"})
+    assert sc.gait.order == load_description("silo4").gait_order
+
+
+@pytest.mark.parametrize(("robot", "order"), [
+    ("rover", ("lr", "lm", "lf", "rr", "rm", "rf")),
+    ("hexapod", ("l3", "l2", "l1", "r3", "r2", "r1"))])
+def test_without_a_gait_order_the_wave_gait_of_the_footholds(robot, order):
+    """Neither the scenario nor the robot file gives it: each side back to front, left first
+    (the rover's mounts all sit at two pivots: the order comes from its wheel contacts)."""
+    assert load_description(robot).gait_order is None
+    sc = parse_scenario({"duration": 1.0, "robot": robot,
+                         "initial_mode": "walking" if robot == "hexapod" else "rolling"})
+    assert sc.gait.order == order
 
 
 def test_a_given_gait_order_wins():
@@ -38,7 +49,7 @@ def test_an_unknown_robot_names_the_scenario_file_and_field(tmp_path, gait):
     err = info.value
     assert (err.source, err.field, err.value) == (str(path), "robot", "no_such_robot")
     assert str(err) == (f"{path}: robot: unknown robot 'no_such_robot'; shipped robots: "
-                        "rover, silo4")
+                        "hexapod, rover, silo4")
 
 
 def test_a_robot_path_resolves_against_the_scenario_file(tmp_path):

@@ -49,6 +49,7 @@ Conventions (owned here):
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -440,7 +441,7 @@ def _segment_point(p0: tuple[float, float], h0: float, kappa: float | NDArray[np
 PROJECT_WINDOW = 2.0
 """Half-width [m] of arc length around the estimate that a projection on a piecewise path
 searches (a robot near a crossing of a figure-eight keeps its own branch)."""
-PROJECT_STEP = 0.01
+PROJECT_STEP = 0.05
 """Spacing [m] of the projection's coarse samples (refined by Newton steps)."""
 
 
@@ -469,6 +470,7 @@ class PiecewisePath:
         self.periodic = bool(periodic)
         self._params = dict(params)
         self._s0 = np.array([sg.s0 for sg in self.segments])
+        self._s0_list = [sg.s0 for sg in self.segments]
         self._p0 = np.array([sg.p0 for sg in self.segments])
         self._h0 = np.array([sg.h0 for sg in self.segments])
         self._k = np.array([sg.kappa for sg in self.segments])
@@ -517,12 +519,15 @@ class PiecewisePath:
 
     def _point_s(self, s: ArrayLike) -> NDArray[np.float64]:
         u, idx, _, extra = self._locate(np.asarray(s, dtype=float))
-        p = np.empty(np.shape(u) + (2,))
-        for k in np.unique(idx):
-            m = idx == k
-            p[m] = _segment_point((float(self._p0[k, 0]), float(self._p0[k, 1])),
-                                  float(self._h0[k]), float(self._k[k]), u[m])
-        h = self._h0[idx] + self._k[idx] * u
+        h0, kap = self._h0[idx], self._k[idx]
+        h = h0 + kap * u
+        small = np.abs(kap * u) < 1e-9
+        k = np.where(small, 1.0, kap)
+        hm = h0 + 0.5 * kap * u
+        # the arc's chord (exact); a straight line (or a vanishing turn) by its first terms
+        dx = np.where(small, u * np.cos(hm), (np.sin(h) - np.sin(h0)) / k)
+        dy = np.where(small, u * np.sin(hm), (np.cos(h0) - np.cos(h)) / k)
+        p = self._p0[idx] + np.stack([dx, dy], axis=-1)
         return p + extra[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
 
     def _kappa_s(self, s: ArrayLike) -> NDArray[np.float64]:
@@ -588,27 +593,56 @@ class PiecewisePath:
         return _scalar_or(self.s_of(t))
 
     # -- projection -----------------------------------------------------------------------
+    def _eval(self, s: float) -> tuple[float, float, float, float]:
+        """``(x, y, heading, curvature)`` at one arc length ``s`` (scalar, no arrays)."""
+        laps = 0.0
+        extra = 0.0
+        if self.periodic:
+            laps = math.floor(s / self.length)
+            s -= laps * self.length
+        elif s < 0.0:
+            extra, s = s, 0.0
+        elif s > self.length:
+            extra, s = s - self.length, self.length
+        k = min(max(bisect.bisect_right(self._s0_list, s) - 1, 0), len(self.segments) - 1)
+        sg = self.segments[k]
+        u = s - sg.s0
+        h = sg.h0 + sg.kappa * u
+        if abs(sg.kappa * u) < 1e-9:
+            hm = sg.h0 + 0.5 * sg.kappa * u
+            x, y = sg.p0[0] + u * math.cos(hm), sg.p0[1] + u * math.sin(hm)
+        else:
+            x = sg.p0[0] + (math.sin(h) - math.sin(sg.h0)) / sg.kappa
+            y = sg.p0[1] + (math.cos(sg.h0) - math.cos(h)) / sg.kappa
+        if extra != 0.0:
+            return x + extra * math.cos(h), y + extra * math.sin(h), h, 0.0
+        return x, y, h + laps * self.turn, sg.kappa
+
     def _project_s(self, q: NDArray[np.float64], s_near: float) -> float:
         """Arc length of the foot of the normal from ``q`` (2,), the nearest within
-        :data:`PROJECT_WINDOW` of ``s_near`` (coarse samples, then Newton on
-        ``(q - c(s)) . T(s) = 0``)."""
+        :data:`PROJECT_WINDOW` of ``s_near`` (coarse samples :data:`PROJECT_STEP` apart,
+        then Newton steps on ``(q - c(s)) . T(s) = 0`` within the samples' bracket)."""
         w = PROJECT_WINDOW if not self.periodic else min(PROJECT_WINDOW, 0.5 * self.length)
-        n = int(2.0 * w / PROJECT_STEP) + 1
+        n = 2 * int(math.ceil(w / PROJECT_STEP)) + 1
         ss = s_near + np.linspace(-w, w, n)
         d = self._point_s(ss) - q
         k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
         s = float(ss[k])
         lo, hi = float(ss[max(k - 1, 0)]), float(ss[min(k + 1, n - 1)])
-        for _ in range(4):
-            c = self._point_s(np.asarray(s))
-            h = float(self._heading_s(np.asarray(s)))
-            kap = float(self._kappa_s(np.asarray(s)))
-            r = q - c
-            f = r[0] * math.cos(h) + r[1] * math.sin(h)
-            df = -1.0 + kap * (-r[0] * math.sin(h) + r[1] * math.cos(h))
+        qx, qy = float(q[0]), float(q[1])
+        for _ in range(8):
+            x, y, h, kap = self._eval(s)
+            c, sn = math.cos(h), math.sin(h)
+            rx, ry = qx - x, qy - y
+            f = rx * c + ry * sn
+            df = -1.0 + kap * (-rx * sn + ry * c)
             if df > -1e-6:
                 break
-            s = min(max(s - f / df, lo), hi)
+            s_new = min(max(s - f / df, lo), hi)
+            if abs(s_new - s) < 1e-13:
+                s = s_new
+                break
+            s = s_new
         return s
 
     def progress_time(self, point: ArrayLike, t_near: float) -> float:
@@ -639,10 +673,8 @@ class PiecewisePath:
         tangent's yaw at the foot of the normal through ``point`` and ``lateral_offset -
         d``, ``d`` the point's offset to the left of the path (positive: steer left)."""
         q = np.asarray(point, dtype=float)[:2]
-        s = self._project_s(q, float(self.s_of(t_near)))
-        h = float(self._heading_s(np.asarray(s)))
-        r = q - self._point_s(np.asarray(s))
-        d = -r[0] * math.sin(h) + r[1] * math.cos(h)
+        x, y, h, _ = self._eval(self._project_s(q, float(self.s_of(t_near))))
+        d = -(float(q[0]) - x) * math.sin(h) + (float(q[1]) - y) * math.cos(h)
         return h, float(lateral_offset) - d
 
     def lateral_errors(self, points: ArrayLike, lateral_offset: float, t0: float = 0.0
@@ -654,9 +686,9 @@ class PiecewisePath:
         s = float(self.s_of(t0))
         for i, q in enumerate(p):
             s = self._project_s(q, s)
-            h = float(self._heading_s(np.asarray(s)))
-            r = q - self._point_s(np.asarray(s))
-            out[i] = -r[0] * math.sin(h) + r[1] * math.cos(h) - float(lateral_offset)
+            x, y, h, _ = self._eval(s)
+            out[i] = (-(float(q[0]) - x) * math.sin(h) + (float(q[1]) - y) * math.cos(h)
+                      - float(lateral_offset))
         return out
 
     def progress(self, points: ArrayLike, t0: float = 0.0) -> NDArray[np.float64]:
