@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 
 from hybrid_qp.sim.gait import (
+    COM_DEPTH_FRACTION,
     CrawlGait,
     ModeSwitcher,
+    default_com_shift,
     smooth_step,
     support_plane_attitude,
+    wave_order,
 )
 from hybrid_qp.sim.path import CirclePath
 from hybrid_qp.sim.scenario import parse_scenario
@@ -244,3 +247,63 @@ def test_walking_starts_with_a_settling_slot_all_feet_down():
     assert all(p.phase == "none" and p.next_swing == "leg1" for p in phases)
     first = g.at(10.875 + 0.5 * 0.875 + 0.01, _feet(g, 11.4))
     assert first.swing == "leg1"
+
+
+# ---------------------------------------------------------------- defaults from the geometry
+def _rect(a=0.3, w=0.2):
+    return {"lf": np.array([a, w]), "rf": np.array([a, -w]), "lb": np.array([-a, w]),
+            "rb": np.array([-a, -w])}
+
+
+def test_wave_order_each_side_back_to_front_left_first():
+    assert wave_order(_rect()) == ("lb", "lf", "rb", "rf")   # cyclically SILO4's crawl
+    hexa = {f"{s}{k}": np.array([0.2 * (2 - k), 0.2 if s == "l" else -0.2])
+            for s in "lr" for k in (1, 2, 3)}
+    assert wave_order(hexa) == ("l3", "l2", "l1", "r3", "r2", "r1")
+    # any number of legs, unequal sides: a five-legged robot and legs on the centre line
+    five = {"a": np.array([0.3, 0.1]), "b": np.array([-0.3, 0.1]), "c": np.array([0.0, 0.0]),
+            "d": np.array([0.3, -0.1]), "e": np.array([-0.3, -0.1])}
+    assert wave_order(five) == ("b", "a", "e", "c", "d")
+
+
+@pytest.mark.parametrize(("a", "w"), [(0.3, 0.2), (0.25, 0.445), (0.5, 0.1)])
+def test_default_com_shift_of_a_rectangle_is_the_depth_fraction(a, w):
+    """Four feet at the corners of a rectangle: the centre lies on the diagonal of every
+    support triangle (depth 0) and the depth grows linearly towards the triangle's centroid
+    along that diagonal's normal, so the shift is exactly COM_DEPTH_FRACTION."""
+    feet = _rect(a, w)
+    assert default_com_shift(feet, wave_order(feet)) == pytest.approx(COM_DEPTH_FRACTION,
+                                                                      abs=1e-12)
+
+
+def test_default_com_shift_reaches_the_depth_and_no_further():
+    # an asymmetric quadruped: the worst leg sets the shift; the target sits at the depth
+    feet = {"lf": np.array([0.4, 0.2]), "rf": np.array([0.3, -0.25]),
+            "lb": np.array([-0.3, 0.2]), "rb": np.array([-0.35, -0.2])}
+    order = wave_order(feet)
+    f = default_com_shift(feet, order)
+    assert 0.0 < f < 1.0
+    c = np.mean(list(feet.values()), axis=0)
+
+    def cross(u, v):
+        return u[0] * v[1] - u[1] * v[0]
+
+    def depth(poly, x):   # independent: distance to the nearest edge line, counter-clockwise
+        n = len(poly)
+        return min(cross(poly[(i + 1) % n] - poly[i], x - poly[i])
+                   / np.linalg.norm(poly[(i + 1) % n] - poly[i]) for i in range(n))
+
+    worst = []
+    for leg in order:
+        tri = np.array([feet[k] for k in order if k != leg])
+        if cross(tri[1] - tri[0], tri[2] - tri[0]) < 0:
+            tri = tri[::-1]
+        ck = tri.mean(axis=0)
+        need = COM_DEPTH_FRACTION * depth(tri, ck)
+        assert depth(tri, c + f * (ck - c)) >= need - 1e-12
+        worst.append(depth(tri, c + (f - 1e-6) * (ck - c)) < need)
+    assert any(worst)      # the least such shift: a little less misses one support
+    # six feet: the centre already lies deep inside every five-foot support
+    hexa = {f"{s}{k}": np.array([0.22 * (2 - k), 0.234 if s == "l" else -0.234])
+            for s in "lr" for k in (1, 2, 3)}
+    assert default_com_shift(hexa, wave_order(hexa)) == 0.0

@@ -80,3 +80,39 @@ def test_wheel_slip_must_be_a_fraction_below_one() -> None:
     assert ei.value.field == "faults.wheel_slip" and ei.value.value == 1.0
     sc = parse_scenario({**base, "faults": {"wheel_slip": 0.5}}, "x.toml")
     assert sc.faults.wheel_slip == 0.5
+
+
+def test_a_footed_robot_starts_walking_and_cannot_roll(tmp_path):
+    sc = parse_scenario({"duration": 1.0, "robot": "hexapod"})
+    assert sc.switching.initial_mode == "walking" and not sc.switching.enabled
+    path = tmp_path / "s.toml"
+    path.write_text('duration = 1.0\nrobot = "hexapod"\ninitial_mode = "rolling"\n')
+    with pytest.raises(ScenarioError, match=r"legs without wheels \(l1, l2, l3, r1, r2, r3\)"
+                       r": it cannot roll") as info:
+        load_scenario(path)
+    assert (info.value.source, info.value.field) == (str(path), "initial_mode")
+    path.write_text('duration = 1.0\nrobot = "hexapod"\n[switching]\nenabled = true\n')
+    with pytest.raises(ScenarioError, match="cannot switch to rolling") as info:
+        load_scenario(path)
+    assert info.value.field == "switching.enabled"
+    # a wheeled robot still starts rolling and switches by default
+    sc = parse_scenario({"duration": 1.0, "robot": "silo4"})
+    assert sc.switching.initial_mode == "rolling" and sc.switching.enabled
+
+
+def test_com_shift_and_body_height_from_the_robot_file_or_the_geometry(tmp_path):
+    # silo4: the geometry's default (its feet form a rectangle: 0.3, the shipped value)
+    assert parse_scenario({"duration": 1.0}).gait.com_shift == pytest.approx(0.3, abs=1e-12)
+    assert parse_scenario({"duration": 1.0}).body_height is None   # the nominal one, later
+    assert parse_scenario({"duration": 1.0, "robot": "hexapod"}).gait.com_shift == 0.0
+    text = robot_path("silo4").read_text(encoding="utf-8").replace(
+        'gait_order = ', 'com_shift = 0.45\nbody_height = 0.3\ngait_order = ', 1)
+    (tmp_path / "mine.toml").write_text(text)
+    sc = parse_scenario({"duration": 1.0, "robot": str(tmp_path / "mine.toml")})
+    assert (sc.gait.com_shift, sc.body_height) == (0.45, 0.3)
+    sc = parse_scenario({"duration": 1.0, "robot": str(tmp_path / "mine.toml"),
+                         "gait": {"com_shift": 0.2}, "reference": {"body_height": 0.25}})
+    assert (sc.gait.com_shift, sc.body_height) == (0.2, 0.25)   # the scenario wins
+    (tmp_path / "bad.toml").write_text(text.replace("com_shift = 0.45", "com_shift = 1.5"))
+    with pytest.raises(ScenarioError, match=r"com_shift: .*<= 1"):
+        parse_scenario({"duration": 1.0, "robot": str(tmp_path / "bad.toml")})

@@ -30,12 +30,13 @@ from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from hybrid_qp.atomic import write_atomic
-from hybrid_qp.exceptions import ConfigError, TerrainError
+from hybrid_qp.exceptions import ConfigError, HybridQPError, TerrainError
 from hybrid_qp.metrics import leg_circle_radius
 from hybrid_qp.report.files import HTML_MARK, MARK, check_output_file
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RUN_JSON, RunData, load_run
+from hybrid_qp.sim.path import path_from_dict
 
 __all__ = ["animate_run", "cli_animate", "terrain_height_function"]
 
@@ -154,7 +155,19 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, fps: int = 1
 
     path = run.info.get("path") if isinstance(run.info.get("path"), dict) else None
     circles: list[tuple[np.ndarray, str]] = []
-    if path is not None and "center" in path and "radius" in path:
+    if path is not None and path.get("kind", "circle") != "circle":
+        # a line, polyline or figure-eight (hybrid_qp.sim.path): its two side tracks
+        try:
+            track = path_from_dict(path)
+        except HybridQPError:
+            track = None
+        b = path.get("track_width")
+        if track is not None and isinstance(b, (int, float)):
+            tt = np.linspace(0.0, float(run.t[-1]) if run.n_steps else 0.0, 1441)
+            for lat, col in ((0.5 * b, "tab:blue"), (-0.5 * b, "tab:green")):
+                xy = track.side_track(tt, lat)
+                circles.append((np.column_stack([xy, h(xy[:, 0], xy[:, 1]) + 0.003]), col))
+    elif path is not None and "center" in path and "radius" in path:
         c = np.asarray(path["center"], dtype=float)
         phi = np.linspace(0.0, 2.0 * math.pi, 1441)
         radii = sorted({round(r, 9) for r in (leg_circle_radius(run, leg) for leg in run.legs)

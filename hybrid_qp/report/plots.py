@@ -32,7 +32,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -47,6 +47,7 @@ from hybrid_qp.report.files import MARK, check_output_file
 from hybrid_qp.report.poses import base_pose, limb_points, load_run_model, model_joints
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.rundir import RunData, load_run
+from hybrid_qp.sim.path import path_from_dict
 
 __all__ = ["make_figures", "cli_plots", "FIGURES", "RunModels", "run_colors", "run_labels",
            "decimate", "save_png"]
@@ -242,6 +243,20 @@ def _joint_axes(usable: Sequence[_Drawable], width: float, row_height: float
 
 
 # --------------------------------------------------------------------------- figures
+def _other_path(run: RunData) -> tuple[Any, float] | None:
+    """A run's path that is not a circle (rebuilt from run.json, hybrid_qp.sim.path) and
+    half its track width; None for a circle or a path that does not rebuild."""
+    p = run.info.get("path")
+    if not isinstance(p, dict) or p.get("kind", "circle") == "circle":
+        return None
+    try:
+        track = path_from_dict(p)
+    except HybridQPError:
+        return None
+    b = p.get("track_width")
+    return track, (0.5 * float(b) if isinstance(b, (int, float)) else 0.0)
+
+
 def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
                 models: RunModels) -> Figure | str:
     fig = _figure(12.0, 5.4)
@@ -249,7 +264,18 @@ def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
     ref = runs[0]
     path = ref.info.get("path") if isinstance(ref.info.get("path"), dict) else None
     phi = np.linspace(0.0, 2.0 * math.pi, 721)
-    if path is not None and "center" in path and "radius" in path:
+    other = _other_path(ref)
+    if other is not None:   # a line, polyline or figure-eight: the path and its side tracks
+        track, half = other
+        tt = np.linspace(0.0, float(ref.t[-1]) if ref.n_steps else 0.0, 2001)
+        xy = track.point(tt)
+        ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=0.8, ls="--",
+                label=f"reference {track.kind}")
+        for lat, col, name in ((half, DESIRED_INNER, "left"), (-half, DESIRED_OUTER, "right")):
+            if half:
+                sxy = track.side_track(tt, lat)
+                ax.plot(sxy[:, 0], sxy[:, 1], color=col, lw=1.4, label=f"desired {name} track")
+    elif path is not None and "center" in path and "radius" in path:
         cx, cy = (float(v) for v in path["center"])
         r = float(path["radius"])
         ax.plot(cx + r * np.cos(phi), cy + r * np.sin(phi), color="0.6", lw=0.8, ls="--",
@@ -269,7 +295,17 @@ def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
             pts.append(xy[np.all(np.isfinite(xy), axis=1)])
             r_leg = leg_circle_radius(run, leg)
             p = run.info.get("path", {})
-            if r_leg is not None and isinstance(p, dict):
+            run_other = _other_path(run)
+            side = run.leg_side(leg)
+            if run_other is not None and side is not None and run.contact[:, i].any():
+                lat = run_other[1] if side == "left" else -run_other[1]
+                err = np.full(run.n_steps, np.nan)
+                m = run.contact[:, i] & np.all(np.isfinite(run.end[:, i, :2]), axis=1)
+                err[m] = run_other[0].lateral_errors(run.end[m, i, :2], lat, float(run.t[m][0]))
+                tt, ee = decimate(run.t, 100.0 * err)
+                ax_err.plot(tt, ee, color=col, lw=0.9, ls=styles[i % len(styles)],
+                            label=f"{lab} {leg}" if len(runs) > 1 else leg)
+            elif r_leg is not None and isinstance(p, dict):
                 c = np.asarray(p["center"], dtype=float)
                 err = np.hypot(*(run.end[:, i, :2] - c).T) - r_leg
                 err = np.where(run.contact[:, i], err, np.nan)
@@ -290,8 +326,10 @@ def _fig3_paths(runs: Sequence[RunData], colors: list[str], labels: list[str],
     ax.grid(alpha=0.3)
     ax_err.axhline(0.0, color="0.3", lw=0.6)
     ax_err.set_xlabel("t [s]")
-    ax_err.set_ylabel("radial path error [cm]")
-    ax_err.set_title("distance from the leg's desired circle")
+    circle = _other_path(ref) is None
+    ax_err.set_ylabel("radial path error [cm]" if circle else "lateral path error [cm]")
+    ax_err.set_title("distance from the leg's desired circle" if circle
+                     else "offset to the left of the leg's side track")
     ax_err.legend(fontsize=7, ncols=2)
     ax_err.grid(alpha=0.3)
     return fig
