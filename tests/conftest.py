@@ -53,3 +53,9 @@ def silo4_model() -> KinematicsModel:
 def rover_model() -> KinematicsModel:
     """KinematicsModel of the shipped six-wheel rover with its arm."""
     return KinematicsModel(load_description("rover"))
+
+
+@pytest.fixture(scope="session")
+def hexapod_model() -> KinematicsModel:
+    """KinematicsModel of the shipped six-legged walker (point feet)."""
+    return KinematicsModel(load_description("hexapod"))

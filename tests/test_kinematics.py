@@ -15,7 +15,7 @@ def _skew(p):
     return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_leg_equation_identities(robot, request, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     rng = np.random.default_rng(1)
@@ -47,7 +47,7 @@ def test_adjoint_closed_form():
     np.testing.assert_allclose(A @ v, T.act(pin.Motion(v)).vector, atol=1e-14)
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_composite_block_structure_and_eq6(robot, request, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     rng = np.random.default_rng(2)

@@ -46,7 +46,7 @@ def _fd_end_jacobians(model, qj, T_W_B):
     return [np.column_stack([c[i] for c in cols]) for i in range(len(model.limbs))]
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_end_jacobian_and_eq5_match_finite_differences(robot, request, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     rng = np.random.default_rng(7)
@@ -67,7 +67,7 @@ def test_end_jacobian_and_eq5_match_finite_differences(robot, request, random_q)
             np.testing.assert_allclose(e.G, -e.F @ Jq_fd, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_fundamental_equation_along_random_motions(robot, request, random_q):
     """u_b' = F_i u_ei' + G_i q_i' for a finite-difference u_ei' of a random motion."""
     model = request.getfixturevalue(f"{robot}_model")
@@ -84,7 +84,7 @@ def test_fundamental_equation_along_random_motions(robot, request, random_q):
             np.testing.assert_allclose(u_b, v_B, rtol=0, atol=1e-6)
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_com_and_its_jacobian(robot, request, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     rng = np.random.default_rng(5)
@@ -154,7 +154,7 @@ def test_full_and_split_vectors_round_trip(rover_model, random_q):
     assert m.model.nq == 7 + m.n_joints
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_limb_index_by_name_and_unknown_limb(robot, request):
     m = request.getfixturevalue(f"{robot}_model")
     for k, li in enumerate(m.limbs):

@@ -33,7 +33,12 @@ def rover_symbolic(rover_model):
     return symbolic_model(rover_model.description)
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.fixture(scope="module")
+def hexapod_symbolic(hexapod_model):
+    return symbolic_model(hexapod_model.description)
+
+
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_casadi_matches_pinocchio(robot, request, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     limbs = request.getfixturevalue(f"{robot}_symbolic")

@@ -27,7 +27,7 @@ def _urdf_q(umodel: pin.Model, model, qj: np.ndarray, T: pin.SE3) -> np.ndarray:
     return q
 
 
-@pytest.mark.parametrize("robot", ["silo4", "rover"])
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
 def test_urdf_reimport_matches_model(robot, request, tmp_path, random_q):
     model = request.getfixturevalue(f"{robot}_model")
     path = write_urdf(model.description, tmp_path / f"{robot}.urdf")
