@@ -90,8 +90,9 @@ def cli_run(args: argparse.Namespace) -> int:
     mt = res.metrics
     print(f"{sc.name} / {fc.name}: {res.status}, {res.steps} steps in {res.wall_time:.1f} s "
           f"-> {res.out_dir}")
-    keys = ["circle_fraction", "path_error_max_m", "path_error_rms_m", "max_roll_deg",
-            "max_pitch_deg", "min_margin", "limit_violation_steps", "max_contact_residual_m",
+    keys = ["circle_fraction", "path_fraction", "path_error_max_m", "path_error_rms_m",
+            "max_roll_deg", "max_pitch_deg", "min_margin", "limit_violation_steps",
+            "max_contact_residual_m",
             "time_walking_s", "mean_cycle_s", "solver_failures", "fallback_steps",
             "step_time_median_s", "step_time_p99_s", "real_time_factor"]
     for key in keys:
