@@ -136,7 +136,7 @@ CASES: dict[str, Case] = {
                                 ("unknown joint 'leg9/knee' of robot 'silo4'", "leg1/shoulder")),
     # ------------------------------------------------------------------ scenario: names
     "unknown_robot": Case("scenario", 'robot = "silo4"', 'robot = "silo5"', S, "robot",
-                          ("unknown robot 'silo5'; shipped robots: rover, silo4",)),
+                          ("unknown robot 'silo5'; shipped robots: hexapod, rover, silo4",)),
     "name_escapes": Case("scenario", 'name = "short_bump"', 'name = "../../escaped"', S, "name",
                          ("invalid name '../../escaped'", "path separator")),
     "name_empty": Case("scenario", 'name = "short_bump"', 'name = ""', S, "name",
@@ -501,4 +501,5 @@ def test_simulation_names_the_scenario_for_robot_and_stuck_joint():
     with pytest.raises(ScenarioError) as info:
         Simulation(dataclasses.replace(sc, robot="no_such_robot"), fc)
     assert (info.value.source, info.value.field) == (sc.source, "robot")
-    assert "unknown robot 'no_such_robot'; shipped robots: rover, silo4" in str(info.value)
+    assert ("unknown robot 'no_such_robot'; shipped robots: hexapod, rover, silo4"
+            in str(info.value))
