@@ -20,6 +20,9 @@ LINE = {"kind": "line", "start": [0.5, -1.0], "heading": 0.3, "speed": 0.05}
 # lobes of 1 m, 1.2 m apart: 0.66 m of straight from the centre, then the first lobe (the
 # side tracks, +-0.445 m, stay clear of the lobe's centre)
 EIGHT = {"kind": "figure_eight", "radius": 1.0, "separation": 1.2, "speed": 0.15}
+# 0.72 m straight, then a fillet of 1 m into the second segment (a 51 deg left turn)
+POLY = {"kind": "polyline", "waypoints": [[0.0, 0.0], [1.2, 0.0], [2.0, 1.0]],
+        "fillet_radius": 1.0, "speed": 0.15}
 
 
 def _scenario(path, duration, name):
@@ -29,8 +32,9 @@ def _scenario(path, duration, name):
 
 @pytest.mark.parametrize(("path", "duration", "formulation"), [
     (LINE, 3.0, "paper_pinv"), (LINE, 3.0, "qp_qpsolvers_daqp"),
-    (EIGHT, 7.0, "paper_pinv"), (EIGHT, 7.0, "qp_qpsolvers_daqp")],
-    ids=["line-pinv", "line-qp", "eight-pinv", "eight-qp"])
+    (EIGHT, 7.0, "paper_pinv"), (EIGHT, 7.0, "qp_qpsolvers_daqp"),
+    (POLY, 7.0, "qp_qpsolvers_daqp")],
+    ids=["line-pinv", "line-qp", "eight-pinv", "eight-qp", "polyline-qp"])
 def test_silo4_rolls_a_line_and_a_figure_eight(tmp_path, path, duration, formulation):
     sc = _scenario(path, duration, path["kind"])
     res = run_experiment(sc, formulation, tmp_path / "run", progress=False)
@@ -50,9 +54,9 @@ def test_silo4_rolls_a_line_and_a_figure_eight(tmp_path, path, duration, formula
     yaw_ref = np.asarray(sc.path.heading(run.t))
     yaw = np.arctan2(np.sin(run.rpy[:, 2] - yaw_ref), np.cos(run.rpy[:, 2] - yaw_ref))
     assert np.max(np.abs(yaw)) < math.radians(1.0)
-    if path is EIGHT:   # into the first lobe: it turned left at the lobe's yaw rate
+    if path is not LINE:   # into the first lobe / the fillet: turning left at its yaw rate
         assert sc.path.heading_rate(run.t[-1]) == pytest.approx(0.15)
-        assert run.rpy[-1, 2] - run.rpy[0, 2] > 0.3
+        assert run.rpy[-1, 2] - run.rpy[0, 2] > (0.3 if path is EIGHT else 0.2)
 
 
 def test_the_side_tracks_must_exist_on_the_path():
