@@ -140,7 +140,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             if clear is None:
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
             e = np.array([0.0, 0.0, -float(clear[i])])
-            # heading of the rolling axis x_E towards the tangent of its circle
+            # heading of the rolling axis x_E towards the tangent of its side track
             psi_track, steer = path.track(p[:2], lat, t + ctx.longitudinal[leg] / path.speed)
             psi_t = psi_track + math.atan(ctx.k_lat * steer)
             xE = R[:, 0]

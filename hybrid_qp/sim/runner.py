@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 __all__ = ["RunSummary", "Simulation", "body_jump", "path_extent", "run", "resolve_partitions"]
 
 TIP_OVER_STOP = -0.05   # margin below which the robot has tipped: the run stops
-EXTENT_MARGIN = 1.5     # [m] the MuJoCo height field reaches this far beyond the path circle
+EXTENT_MARGIN = 1.5     # [m] the MuJoCo height field reaches this far beyond the path
 
 
 def path_extent(path: ReferencePath, margin: float = EXTENT_MARGIN, t_end: float = 0.0
