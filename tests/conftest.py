@@ -59,3 +59,9 @@ def rover_model() -> KinematicsModel:
 def mm_model() -> KinematicsModel:
     """KinematicsModel of the shipped mobile manipulator (four wheel legs, a 6-DOF arm)."""
     return KinematicsModel(load_description("mobile_manipulator"))
+
+
+@pytest.fixture(scope="session")
+def hexapod_model() -> KinematicsModel:
+    """KinematicsModel of the shipped six-legged walker (point feet)."""
+    return KinematicsModel(load_description("hexapod"))
