@@ -164,9 +164,10 @@ def test_controller_steps_equal_between_engines(silo4_model, name):
                                                                   pb.R_world_B))
             b = gen.step(pb_gen)
             assert a.status == b.status and a.fallback == b.fallback
-            # the QP's answer moves by up to ~1e-7 for inputs that differ at 1e-16 (daqp,
-            # tight options or not): the slack scaling rho = 1e3 / eps = 1e-4 of issue 15
-            tol = 1e-11 if cfg.kind == "pinv" else 1e-6
+            # the QP's answer moved by up to ~1e-7 for inputs that differ at 1e-16 under the
+            # former slack scaling rho = 1e3 / eps = 1e-4 (issue 15); with the quadratic weight
+            # rho / s_ref (hybrid_qp/control/qp.py, "Scaling") 1e-12 holds
+            tol = 1e-11 if cfg.kind == "pinv" else 1e-12
             assert _max_diff(a.qj_dot, b.qj_dot) < tol, (mode, phase)
             assert _max_diff(a.x_unk, b.x_unk) < tol
             assert a.active == b.active

@@ -3,16 +3,15 @@
 Reference: the recorded problems are re-solved with quadprog through qpsolvers directly
 (not through hybrid_qp's adapters), an active-set method independent of the run's daqp.
 
-Tolerance ``TOL = 1e-6`` on ``max |x_rec - x_ref|``: the problem (formulations/
-qp_qpsolvers_daqp.toml) is ``1/2 |X - X0|^2 + rho 1'(s+ + s-) + 1/2 eps |s|^2`` with
-``rho = 1e3`` and ``eps = 1e-4``: an exact L1 penalty whose optimum has the slacks on their
-bounds ``s = 0``. daqp accepts a constraint as met when it is violated by at most its
-``primal_tol = 1e-6`` (also hybrid_qp's ``primal_tol`` for ``found``), so the recorded
-slacks are zero only to that order, and the unit-weight rates X follow them through
-``A X = B1 (Y + s)``; the two solutions can therefore differ by O(1e-6), not by round-off
-(the weak ``eps = 1e-4`` curvature gives no tighter bound). Measured: 3e-8. The tolerance
-is still far below what a wrong record would show: consecutive steps' solutions differ by
-at least 6.7e-4 (median 2e-3), which the test asserts too (an off-by-one step would fail).
+Tolerance ``TOL = 1e-12`` on ``max |x_rec - x_ref|``: the problem (formulations/
+qp_qpsolvers_daqp.toml) is ``1/2 |X - X0|^2 + rho 1'(s+ + s-) + 1/2 (rho / s_ref) |s|^2``
+with ``rho = 1e3``, ``s_ref = 1`` (hybrid_qp/control/qp.py, "Scaling"): an exact L1 penalty
+whose optimum has the slacks on their bounds ``s = 0``, and a strictly convex problem whose
+solution two exact active-set methods find to round-off. Measured: 3.3e-15 (under the former
+``eps = 1e-4``, whose slack minimum at -1e7 daqp rounds, it was 3e-8 and this tolerance 1e-6).
+The tolerance is far below what a wrong record would show: consecutive steps' solutions
+differ by at least 6.7e-4 (median 2e-3), which the test asserts too (an off-by-one step would
+fail).
 """
 
 from __future__ import annotations
@@ -33,7 +32,7 @@ from hybrid_qp.sim.runner import run
 
 DT = 0.01
 DURATION = 1.0
-TOL = 1e-6
+TOL = 1e-12
 
 
 @pytest.fixture(scope="module")

@@ -189,9 +189,9 @@ CASES: dict[str, Case] = {
                                          "(range [1.0, 1000000.0] rad/s or m/s)")),
     "slack_weight": Case("qp", "slack_weight = 1e3", "slack_weight = 1e300", F,
                          "qp.slack_weight", ("(range (0.0, 1000000.0])",)),
-    "slack_regularization": Case("qp", "slack_weight = 1e3", "slack_weight = 1e3\n"
-                                 "slack_regularization = 10.0", F, "qp.slack_regularization",
-                                 ("(range [1e-12, 1.0])",)),
+    "slack_scale": Case("qp", "slack_weight = 1e3", "slack_weight = 1e3\n"
+                        "slack_scale = 1e-9", F, "qp.slack_scale",
+                        ("got 1e-09", "(range [0.001, 1000.0] rad/s or m/s)")),
     "tip_recovery": Case("qp", "lambda_min = 0.02", "lambda_min = 0.02\ntip_recovery = 1e300",
                          F, "qp.tip_recovery", ("(range [0.0, 1000.0] 1/s)",)),
     "limit_margin": Case("qp", "limit_margin = 0.0", "limit_margin = 5.0", F, "qp.limit_margin",

@@ -36,8 +36,10 @@ the file, the field, the value and the range)::
     desired_slack = true             # L1-penalised slack on the desired quantities only
     slack_weight = 1e3               # rho: exact penalty while rho > the row multipliers;
                                      # (0, 1e6]
-    slack_regularization = 1e-4      # eps: quadratic term so every backend sees P > 0;
-                                     # [1e-12, 1]
+    slack_scale = 1.0                # s_ref: the quadratic slack weight is rho / s_ref, so
+                                     # each slack's cost has its unconstrained minimum at
+                                     # -s_ref (hybrid_qp.control.qp, "Scaling");
+                                     # [1e-3, 1e3] rad/s or m/s
     free_bound = 100.0               # |w_i| <= free_bound for otherwise free variables;
                                      # [1, 1e6] rad/s or m/s
     # the constraint rows, as switches (a fixed set, in this order):
@@ -119,6 +121,8 @@ __all__ = [
     "MAX_WEIGHT",
     "MIN_FREE_BOUND",
     "MIN_PRIMAL_TOL",
+    "MIN_SLACK_SCALE",
+    "MAX_SLACK_SCALE",
     "PARTITION_NAMES",
 ]
 
@@ -130,6 +134,8 @@ MAX_DAMPING = 100.0
 """Largest pseudo-inverse damping ``mu`` [units of A]."""
 MIN_FREE_BOUND, MAX_FREE_BOUND = 1.0, 1e6
 """Range of ``qp.free_bound`` [rad/s or m/s]: below a joint's speed every step would fail."""
+MIN_SLACK_SCALE, MAX_SLACK_SCALE = 1e-3, 1e3
+"""Range of ``qp.slack_scale`` [rad/s or m/s]."""
 MIN_PRIMAL_TOL, MAX_PRIMAL_TOL = 1e-14, 1e-1
 """Range of ``solver.primal_tol``."""
 PARTITION_NAMES = ("default", "paper", "tipover")
@@ -151,7 +157,7 @@ class QPConfig:
     weight: float = 1.0
     desired_slack: bool = True
     slack_weight: float = 1e3
-    slack_regularization: float = 1e-4
+    slack_scale: float = 1.0
     position_limits: bool = True
     velocity_limits: bool = True
     passive_limits: bool = True
@@ -291,7 +297,8 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
         weight=q.float("weight", 1.0, min=0.0, strict_min=True, max=MAX_WEIGHT),
         desired_slack=q.bool("desired_slack", True),
         slack_weight=q.float("slack_weight", 1e3, min=0.0, strict_min=True, max=MAX_WEIGHT),
-        slack_regularization=q.float("slack_regularization", 1e-4, min=1e-12, max=1.0),
+        slack_scale=q.float("slack_scale", 1.0, min=MIN_SLACK_SCALE, max=MAX_SLACK_SCALE,
+                            unit="rad/s or m/s"),
         position_limits=q.bool("position_limits", True),
         velocity_limits=q.bool("velocity_limits", True),
         passive_limits=q.bool("passive_limits", True),
@@ -303,7 +310,7 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
         free_bound=q.float("free_bound", 100.0, min=MIN_FREE_BOUND, max=MAX_FREE_BOUND,
                            unit="rad/s or m/s"),
         rows=rows)
-    q.check_unknown(["weight", "desired_slack", "slack_weight", "slack_regularization",
+    q.check_unknown(["weight", "desired_slack", "slack_weight", "slack_scale",
                      "free_bound", "rows", *ROW_SWITCHES])
     s = f.table("solver", {})
     solver = s.str("name", "qpsolvers:daqp")

@@ -4,7 +4,7 @@ Decision ``w = (X, s+, s-)`` with ``X = (X_act, X_unk)`` and an optional slack `
 on the **desired** quantities only (the kinematic closure (10) and the known quantities
 stay exact, so a relaxed step is still one the robot can execute):
 
-    min  1/2 weight |X - X0|^2 + rho 1'(s+ + s-) + 1/2 eps (|s+|^2 + |s-|^2)
+    min  1/2 weight |X - X0|^2 + rho 1'(s+ + s-) + 1/2 (rho / s_ref) (|s+|^2 + |s-|^2)
     s.t. A X = B1 (Y_des_cmd + s) + B2 Y_kno                (10) with the feedback of (20)
          the rows of the formulation (:mod:`hybrid_qp.control.rows`), e.g.
          lb <= X_act <= ub                                  position (over dt), velocity limits
@@ -19,6 +19,25 @@ inequality rows are inactive and ``rho`` exceeds the multipliers of the equality
 optimum has ``s = 0`` exactly, so the QP equals the pinv law with or without the slack; when
 the rows conflict, the desired motion gives way (by the least L1 amount) instead of the solve
 failing, and the step result reports the largest slack.
+
+Scaling (so that every backend's residuals sit at its own tolerance, not at the rounding of
+large numbers; issue 15):
+
+* **Slack**: the quadratic slack weight is ``rho / s_ref`` (``s_ref = qp.slack_scale``,
+  default 1 rad/s or m/s), so each slack's cost ``rho s + rho s^2 / (2 s_ref)`` has its
+  unconstrained minimum at ``s = -s_ref``, of the order of the variables (a fixed
+  ``eps = 1e-4`` put it at ``-rho / eps = -1e7``, where active-set solvers start and whose
+  rounding left daqp equality residuals ~5e-9). The quadratic term has zero slope at
+  ``s = 0``, so the penalty stays exact under the same condition (``rho`` above the equality
+  multipliers); an active slack costs ``rho (1 + s / s_ref)`` at the margin, within 1 % of
+  the L1 cost while ``s < 0.01 s_ref``.
+* **Inequality rows**: every row ``g_i' w <= h_i`` is divided by ``|g_i|`` (its Euclidean
+  norm, in the built function, so the Python and the compiled step share it); a row of norm
+  below :data:`ROW_NORM_FLOOR` is left as it is. ``G`` has unit rows, ``G w - h`` is a
+  distance in ``w``'s units and the active-row test's :data:`ACTIVE_TOL` applies to it
+  (tip-over rows have norm ~3e-3 unscaled, and multipliers of ~1e4 to match). The
+  equality rows (10) and the bounds are not rescaled: (10)'s rows are those of the pinv law,
+  the step result's ``eq_residual`` is measured on them.
 
 Variable bounds: the actuated rates are bounded by the bound rows only (unbounded without
 one); every other variable no bound row names gets the finite, never active
@@ -80,11 +99,14 @@ from hybrid_qp.exceptions import HybridQPError
 from hybrid_qp.partition import PartitionedSystem
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["ACTIVE_TOL", "QPController", "CasadiQPStructure", "BuiltQP", "GeneratedQP",
-           "injected_solution"]
+__all__ = ["ACTIVE_TOL", "ROW_NORM_FLOOR", "QPController", "CasadiQPStructure", "BuiltQP",
+           "GeneratedQP", "injected_solution"]
 
 ACTIVE_TOL = 1e-7
-"""Tolerance of the active-row test (relative for bounds, absolute for rows)."""
+"""Tolerance of the active-row test (relative for bounds, absolute for the unit rows)."""
+
+ROW_NORM_FLOOR = 1e-12
+"""An inequality row of smaller norm is not normalised (module docstring, "Scaling")."""
 
 
 @dataclass
@@ -116,14 +138,16 @@ class CasadiQPStructure:
 
     @classmethod
     def build(cls, n_X: int, n_eq: int, n_des: int, n_a: int, slack: bool, weight: float,
-              rho: float, eps: float, free_bound: float,
+              rho: float, slack_scale: float, free_bound: float,
               rows: Sequence[tuple[ConstraintRow, RowLayout]]) -> CasadiQPStructure:
         """Stack the cost, the equality rows (10) and ``rows`` (each with its layout).
 
         Args:
             n_X, n_eq, n_des, n_a: Sizes of X, of (10), of Y_des and of X_act.
             slack: Slack the desired quantities (``n_des`` of ``s+`` and ``s-``).
-            weight, rho, eps, free_bound: The QP options (module docstring).
+            weight, rho, slack_scale, free_bound: The QP options ``weight``,
+                ``slack_weight``, ``slack_scale`` (``s_ref``), ``free_bound`` (module
+                docstring).
             rows: The formulation's rows with their layouts at this step, in listed order.
 
         Raises:
@@ -142,6 +166,7 @@ class CasadiQPStructure:
         g_eq = A @ X
         if slack:
             sp, sm = w[n_X:n_X + n_s], w[n_X + n_s:]
+            eps = rho / slack_scale  # unconstrained minimum of each slack's cost: -s_ref
             f = f + rho * (ca.sum1(sp) + ca.sum1(sm)) + 0.5 * eps * (ca.sumsqr(sp) + ca.sumsqr(sm))
             g_eq = g_eq - B1 @ (sp - sm)
         params = [ca.vec(A), ca.vec(B1), X0]
@@ -166,9 +191,11 @@ class CasadiQPStructure:
                 for k, col in enumerate(form.columns):
                     lo[col], hi[col] = (ca.fmin(ca.fmax(form.lower[k], lo[col]), hi[col]),
                                         ca.fmin(ca.fmax(form.upper[k], lo[col]), hi[col]))
-            else:
-                g.append(form.expr)
-                h.append(form.upper)
+            else:  # unit rows (module docstring, "Scaling")
+                norm = ca.sqrt(ca.sum2(ca.jacobian(form.expr, w) ** 2))
+                scale = ca.if_else(norm > ROW_NORM_FLOOR, norm, 1.0)
+                g.append(form.expr / scale)
+                h.append(form.upper / scale)
         is_bounds = tuple(isinstance(form, Bounds) for form in forms)
         H = ca.hessian(f, w)[0]
         c = ca.substitute(ca.gradient(f, w), w, ca.DM.zeros(n_w))
@@ -272,7 +299,7 @@ class QPController:
             q = self.cfg.qp
             self._structures[key] = CasadiQPStructure.build(
                 n_X, n_eq, n_des, n_act, q.desired_slack, q.weight, q.slack_weight,
-                q.slack_regularization, q.free_bound,
+                q.slack_scale, q.free_bound,
                 [(row, s.layout) for row, s in zip(self.rows, steps)])
         return self._structures[key]
 
