@@ -12,6 +12,8 @@ hybrid-qp bench benchmarks/bench_seeds.toml --no-progress
 hybrid-qp bench benchmarks/bench_tip.toml --no-progress
 hybrid-qp bench benchmarks/bench_tip_circle.toml --no-progress
 hybrid-qp bench benchmarks/bench_engines.toml --no-progress
+rm -rf benchmarks/results/qp_solvers
+hybrid-qp bench benchmarks/bench_qp_solvers.toml --no-progress
 python benchmarks/step_time.py --scenario short_bump --duration 20 --out benchmarks/results/step_time.json --results-md benchmarks/RESULTS.md
 python benchmarks/loop_profile.py --formulation qp_direct_daqp_generated --results-md benchmarks/RESULTS.md
 python benchmarks/solve_floor.py --duration 8 --results-md benchmarks/RESULTS.md
@@ -27,6 +29,8 @@ python benchmarks/engine_table.py --results-md benchmarks/RESULTS.md
 rm -rf benchmarks/results/mujoco
 hybrid-qp bench benchmarks/bench_mujoco.toml --no-progress
 python benchmarks/mujoco_table.py --results-md benchmarks/RESULTS.md
+python benchmarks/qpbench_set.py
+python benchmarks/qpbench_run.py --results-md benchmarks/RESULTS.md
 # step_time.py times PlaCo when its venv exists: bash benchmarks/placo_venv.sh (once).
 # Not run here (about 2 h on 2 cores): the tip-over ablation on five seed terrains,
 #   hybrid-qp bench benchmarks/bench_tip_seeds.toml --no-progress
