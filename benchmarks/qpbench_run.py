@@ -13,9 +13,11 @@ below the settings' tolerance, qpbenchmark's definition). Writes, atomically:
 
     OUT/hybrid_qp_set.csv   qpbenchmark's results (one row per problem, solver, settings)
     OUT/hybrid_qp_set.md    qpbenchmark's report
-    OUT/summary.md          success rate [%] per solver and settings, and the share of each
+    OUT/summary.md          success rate [%] per solver and settings, the share of each
                             solver's high-accuracy answers within 1e-6 of the certified
-                            reference ``x_ref`` (the set's column)
+                            reference ``x_ref`` (the set's column), HiGHS with its Hessian
+                            regularisation lowered, and proxqp re-solved ``--repeats`` times
+                            on the tip-over problems (issue 15's false PRIMAL_INFEASIBLE)
 
 Results are recomputed from scratch on every call (no reuse of an earlier CSV).
 """
@@ -99,12 +101,60 @@ def agreement(test_set, solvers: list[str], set_path: Path) -> str:  # noqa: ANN
     return "\n".join(lines) + "\n"
 
 
+def _kkt_ok(sol, tol: float) -> bool:  # noqa: ANN001
+    return bool(sol.found and max(sol.primal_residual(), sol.dual_residual(),
+                                  sol.duality_gap()) < tol)
+
+
+def checks(test_set, set_path: Path, repeats: int) -> str:  # noqa: ANN001
+    """Markdown: two follow-ups of issue 15 on the same problems.
+
+    * HiGHS at high accuracy with its QP Hessian regularisation (default 1e-7, which
+      qpbenchmark's settings leave on) lowered to 1e-12, as hybrid_qp's tight HiGHS options do
+      (hybrid_qp/control/solvers/backends/highs.py);
+    * proxqp's false PRIMAL_INFEASIBLE: every problem with an active tip-over row solved
+      ``repeats`` times in this process at qpbenchmark's default and high-accuracy settings.
+    """
+    import pandas as pd
+    import qpsolvers
+
+    hi = test_set.tolerances["high_accuracy"]
+    tol = max(hi.primal, hi.dual, hi.gap)
+    opts = dict(test_set.solver_settings["high_accuracy"]["highs"])
+    opts["qp_regularization_value"] = 1e-12
+    problems = list(test_set)
+    ok = sum(_kkt_ok(qpsolvers.solve_problem(p, "highs", **opts), tol) for p in problems)
+    active = pd.read_parquet(set_path, columns=["name", "active"]).set_index("name")["active"]
+    tip = [p for p in problems if "tip_over" in active[p.name]]
+    lines = [f"HiGHS at high accuracy with `qp_regularization_value = 1e-12`: {ok} of "
+             f"{len(problems)} problems ({100.0 * ok / len(problems):.1f} %).", "",
+             f"proxqp on the {len(tip)} problems with an active tip-over row, each solved "
+             f"{repeats} times in one process:", "",
+             "| settings | solves | not found | statuses of the failures |", "|---|---:|---:|---|"]
+    for settings in ("default", "high_accuracy"):
+        o = test_set.solver_settings[settings]["proxqp"]
+        fails: dict[str, int] = {}
+        for p in tip:
+            for _ in range(repeats):
+                sol = qpsolvers.solve_problem(p, "proxqp", **o)
+                if not sol.found:
+                    info = sol.extras.get("info")
+                    key = str(getattr(getattr(info, "status", None), "name", "unknown"))
+                    fails[key] = fails.get(key, 0) + 1
+        st = ", ".join(f"{k} {v}" for k, v in sorted(fails.items())) or "-"
+        lines.append(f"| {settings} | {len(tip) * repeats} | {sum(fails.values())} | {st} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "qpbench")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="results directory (default benchmarks/results/qpbench)")
     ap.add_argument("--solver", default=None, help="only this solver")
     ap.add_argument("--settings", default=None, help="only these settings")
     ap.add_argument("--author", default="hybrid_qp")
+    ap.add_argument("--repeats", type=int, default=20,
+                    help="proxqp re-solves per tip-over problem (the false-infeasible check)")
     ap.add_argument("--results-md", type=Path, default=None,
                     help="also splice the summary into this Markdown file (its "
                          "<!-- bench:qpbench:start/end --> block)")
@@ -121,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     set_path = args.set or PARQUET
     warnings.filterwarnings("ignore", category=SparseConversionWarning)  # dense by design
     test_set = HybridQpSet(set_path)
-    out: Path = args.out
+    out: Path = args.out or ROOT / "benchmarks" / "results" / "qpbench"
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="qpbench_run_") as tmp:
         csv = Path(tmp) / "hybrid_qp_set.csv"
@@ -137,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                      lambda p: p.write_bytes(csv.read_bytes()), suffix=".csv")
         df = results.df
     solvers = sorted(set(df["solver"]))
-    body = summary(df, test_set, set_path) + "\n" + agreement(test_set, solvers, set_path)
+    body = (summary(df, test_set, set_path) + "\n" + agreement(test_set, solvers, set_path)
+            + "\n" + checks(test_set, set_path, args.repeats))
     cmd = "python benchmarks/qpbench_run.py" + "".join(
         f" --{k} {v}" for k, v in (("out", args.out), ("set", args.set),
                                    ("solver", args.solver), ("settings", args.settings)) if v)
@@ -145,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         cmd += f" --results-md {args.results_md}"
     machine = (f"Machine: {platform.platform()}; {os.cpu_count()} cores; qpbenchmark "
                f"{version('qpbenchmark')}, qpsolvers {version('qpsolvers')}; solver versions "
-               f"in {out / 'hybrid_qp_set.md'}.")
+               f"in {'its ' if args.out else 'benchmarks/results/qpbench/'}hybrid_qp_set.md.")
     text = f"Command: `{cmd}`\n\n{machine}\n\n{body}"
     write_text_atomic(out / "summary.md", text)
     if args.results_md:
