@@ -17,8 +17,9 @@ minimiser of ``|X - X0|`` on ``A X = b`` is ``X0 + A# (b - A X0) = A# b + (I - A
 exactly (12) when ``A X = b`` is consistent. The slack is an *exact* (L1) penalty: while the
 inequality rows are inactive and ``rho`` exceeds the multipliers of the equality rows, the
 optimum has ``s = 0`` exactly, so the QP equals the pinv law with or without the slack; when
-the rows conflict, the desired motion gives way (by the least L1 amount) instead of the solve
-failing, and the step result reports the largest slack.
+the rows conflict, the desired motion gives way (by the least penalised amount: L1 with the
+small quadratic term of "Scaling") instead of the solve failing, and the step result reports
+the largest slack.
 
 Scaling (so that every backend's residuals sit at its own tolerance, not at the rounding of
 large numbers; issue 15):
