@@ -105,6 +105,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("config", help="bench TOML file, or a shipped bench name (bench_short, ...)")
     s.add_argument("--out", default=None, help="results directory (default from the config)")
     s.add_argument("--jobs", type=int, default=None)
+    s.add_argument("--engine", choices=("pool", "ray"), default="pool",
+                   help="where the runs go: local worker processes (default) or Ray tasks")
+    s.add_argument("--address", default=None,
+                   help="with --engine ray: the Ray cluster to join (default: start a local "
+                        "one of --jobs CPUs)")
     s.add_argument("--no-progress", action="store_true")
     cmds["bench"] = _lazy("bench")
 

@@ -1,4 +1,5 @@
-"""``hybrid-qp bench CONFIG [--out DIR] [--jobs N] [--no-progress]``: the command's body.
+"""``hybrid-qp bench CONFIG [--out DIR] [--jobs N] [--engine pool|ray] [--address ADDR]
+[--no-progress]``: the command's body.
 
 The argument parser lives in :mod:`hybrid_qp.cli`; this module loads the bench file, turns
 SIGTERM into a clean stop (as Ctrl-C), runs the matrix and prints where the results went.
@@ -22,7 +23,7 @@ __all__ = ["cli_bench"]
 
 
 def cli_bench(args: argparse.Namespace) -> int:
-    """``hybrid-qp bench CONFIG [--out DIR] [--jobs N] [--no-progress]``.
+    """``hybrid-qp bench CONFIG [--out DIR] [--jobs N] [--engine E] [--address A] [--no-progress]``.
 
     Returns:
         0 when every run of the matrix has a row and none is an error, 1 otherwise.
@@ -33,6 +34,12 @@ def cli_bench(args: argparse.Namespace) -> int:
         cmd += ["--out", str(args.out)]
     if args.jobs is not None:
         cmd += ["--jobs", str(args.jobs)]
+    engine = getattr(args, "engine", "pool")
+    address = getattr(args, "address", None)
+    if engine != "pool":
+        cmd += ["--engine", engine]
+    if address is not None:
+        cmd += ["--address", address]
     if args.no_progress:
         cmd.append("--no-progress")
     previous = None
@@ -43,7 +50,7 @@ def cli_bench(args: argparse.Namespace) -> int:
         previous = signal.signal(signal.SIGTERM, _term)  # kill <pid>: stop like Ctrl-C
     try:
         rows = run_bench(config, out=args.out, jobs=args.jobs, progress=not args.no_progress,
-                         command=shlex.join(cmd))
+                         command=shlex.join(cmd), engine=engine, address=address)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

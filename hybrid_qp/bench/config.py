@@ -20,6 +20,11 @@ A bench file (TOML) names the matrix::
     results_md = "RESULTS.md"           # optional: splice the table into this file ...
     section = "short_bump, 20 s"        # ... under this heading (default: the name; one
                                         # line of at most 200 characters, without '-->')
+    [[sweep]]                           # optional, any number: grids of dotted overrides
+    scenario = "paper_circle"           # (hybrid_qp.bench.sweep); with sweeps, scenarios
+    formulations = ["paper_pinv"]       # and formulations above are optional
+    [sweep.grid]
+    "scenario.terrain.seed" = [0, 1, 2]
 
 Relative paths in a bench file (``scenarios`` entries that are paths, ``scenarios_glob``,
 ``out``, ``results_md``) are resolved against **the bench file's directory**, so a bench
@@ -34,9 +39,11 @@ outputs are the caller's, not the package's (a wheel's copy lies in site-package
 relative ``out`` (and the default ``results/<name>``) resolves against the working directory
 and ``results_md`` is not spliced; its inputs still resolve against its own directory.
 
-The matrix (:meth:`BenchConfig.runs`) is scenario-major, then formulation, then repeat; the
-run directory of a cell is ``OUT/runs/<scenario>-<formulation>-r<repeat>`` (characters
-outside ``[A-Za-z0-9_.-]`` replaced by ``_``).
+The matrix (:meth:`BenchConfig.runs`) is the ``scenarios`` x ``formulations`` product, then
+each sweep's cells (:mod:`hybrid_qp.bench.sweep`), each scenario-major, then formulation,
+then repeat; a cell listed twice is an error. The run directory of a cell is
+``OUT/runs/<scenario>-<formulation>-r<repeat>`` (characters outside ``[A-Za-z0-9_.-]``
+replaced by ``_``).
 """
 
 from __future__ import annotations
@@ -49,6 +56,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hybrid_qp.bench.sweep import (
+    Override,
+    format_overrides,
+    load_variant,
+    parse_sweep,
+    variant_name,
+    variants,
+)
 from hybrid_qp.config import Fields, bare_message, read_toml, resolve_named_file
 from hybrid_qp.exceptions import ConfigError, ScenarioError
 from hybrid_qp.shipped import BENCH_PATTERN, BENCHMARKS_DIR, shipped_names
@@ -79,6 +94,8 @@ class BenchRun:
         duration: Override passed to the runner [s], or None (the scenario's own).
         planned_duration: The duration the run is asked for [s].
         run_dir: The run directory.
+        scenario_overrides, formulation_overrides: A sweep cell's dotted overrides of its
+            files (:mod:`hybrid_qp.bench.sweep`); () for a plain cell.
     """
 
     scenario: str
@@ -90,6 +107,8 @@ class BenchRun:
     duration: float | None
     planned_duration: float
     run_dir: Path
+    scenario_overrides: tuple[Override, ...] = ()
+    formulation_overrides: tuple[Override, ...] = ()
 
     @property
     def key(self) -> tuple[str, str, int]:
@@ -112,21 +131,37 @@ class BenchConfig:
     section: str
     description: str = ""
     source: str = "<dict>"
+    #: ``(kind, name, overrides)`` of every sweep variant (kind "scenario"/"formulation")
+    overrides: tuple[tuple[str, str, tuple[Override, ...]], ...] = ()
+    #: the matrix's ``(scenario index, formulation index)`` cells in order; None: the
+    #: full ``scenarios`` x ``formulations`` product
+    cells: tuple[tuple[int, int], ...] | None = None
+
+    def pairs(self) -> list[tuple[int, int]]:
+        """``(scenario index, formulation index)`` of every cell, in matrix order."""
+        if self.cells is not None:
+            return list(self.cells)
+        return [(i, j) for i in range(len(self.scenarios))
+                for j in range(len(self.formulations))]
 
     def runs(self, out: Path | None = None) -> list[BenchRun]:
-        """The matrix in order: scenario-major, then formulation, then repeat."""
+        """The matrix in order: cell by cell (:meth:`pairs`), then repeat."""
         root = self.out if out is None else Path(out)
+        ov = {(kind, name): o for kind, name, o in self.overrides}
         cells = []
-        for sc_name, sc_file, sc_duration in self.scenarios:
-            for fo_name, fo_file, solver in self.formulations:
-                for rep in range(1, self.repeat + 1):
-                    d = run_dir_name(sc_name, fo_name, rep)
-                    cells.append(BenchRun(
-                        scenario=sc_name, formulation=fo_name, repeat=rep,
-                        scenario_file=sc_file, formulation_file=fo_file, solver=solver,
-                        duration=self.duration,
-                        planned_duration=self.duration if self.duration is not None
-                        else sc_duration, run_dir=root / "runs" / d))
+        for i, j in self.pairs():
+            sc_name, sc_file, sc_duration = self.scenarios[i]
+            fo_name, fo_file, solver = self.formulations[j]
+            for rep in range(1, self.repeat + 1):
+                d = run_dir_name(sc_name, fo_name, rep)
+                cells.append(BenchRun(
+                    scenario=sc_name, formulation=fo_name, repeat=rep,
+                    scenario_file=sc_file, formulation_file=fo_file, solver=solver,
+                    duration=self.duration,
+                    planned_duration=self.duration if self.duration is not None
+                    else sc_duration, run_dir=root / "runs" / d,
+                    scenario_overrides=ov.get(("scenario", sc_name), ()),
+                    formulation_overrides=ov.get(("formulation", fo_name), ())))
         return cells
 
 
@@ -212,10 +247,16 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>",
             raise f.fail("scenarios_glob", f"matches no file (resolved against {base})",
                          pattern)
         specs += [("scenarios_glob", h) for h in hits]
-    if not specs:
-        raise f.fail("scenarios", "no scenario: give scenarios = [...] or scenarios_glob")
-    fo_specs = f.str_list("formulations")
-    if not fo_specs:
+    sweeps = [parse_sweep(t) for t in f.tables("sweep", [])]
+    if not specs and not sweeps:
+        raise f.fail("scenarios", "no scenario: give scenarios = [...], scenarios_glob or "
+                     "[[sweep]] tables")
+    fo_specs = f.str_list("formulations", [] if sweeps else None)
+    if sweeps and bool(specs) != bool(fo_specs):
+        raise f.fail("formulations" if specs else "scenarios",
+                     "give both scenarios and formulations, or neither (the [[sweep]] "
+                     "tables alone)")
+    if not fo_specs and not sweeps:
         raise f.fail("formulations", "the list is empty", [])
     duration = f.float("duration") if f.has("duration") else None
     jobs = f.int("jobs", 2, min=1, max=MAX_JOBS)
@@ -235,7 +276,7 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>",
     f.check_unknown()
 
     n_runs = len(specs) * len(fo_specs) * repeat
-    if n_runs > MAX_RUNS:
+    if n_runs > MAX_RUNS and not sweeps:
         raise f.fail("repeat", f"the matrix has up to {len(specs)} scenario(s) x "
                      f"{len(fo_specs)} formulation(s) x repeat {repeat} = {n_runs} runs; at "
                      f"most {MAX_RUNS}", repeat)
@@ -273,12 +314,116 @@ def parse_bench(data: dict[str, Any], source: str | Path = "<dict>",
         seen_fo[fc.name] = str(rp)
         formulations.append((fc.name, str(rp), fc.solver_label))
 
+    overrides: list[tuple[str, str, tuple[Override, ...]]] = []
+    cells: tuple[tuple[int, int], ...] | None = None
+    if sweeps:
+        cells = _sweep_cells(sweeps, scenarios, formulations, overrides, base, src, duration,
+                             repeat)
     return BenchConfig(name=name, scenarios=tuple(scenarios),
                        formulations=tuple(formulations), duration=duration, jobs=jobs,
                        repeat=repeat, out=out,
                        results_md=_resolve(base, md_s) if md_s and not shipped else None,
                        section=section,
-                       description=description, source=src)
+                       description=description, source=src, overrides=tuple(overrides),
+                       cells=cells)
+
+
+def _sweep_cells(sweeps: list[Any], scenarios: list[tuple[str, str, float]],
+                 formulations: list[tuple[str, str, str]],
+                 overrides: list[tuple[str, str, tuple[Override, ...]]], base: Path, src: str,
+                 duration: float | None, repeat: int) -> tuple[tuple[int, int], ...]:
+    """The cells of the plain matrix then of every sweep; appends the sweep variants to
+    ``scenarios``, ``formulations`` and ``overrides`` (in place).
+
+    Raises:
+        ScenarioError: naming the bench file and the sweep's field: a variant its parser
+            rejects (quoted), a name meaning two variants, a cell listed twice, too many runs.
+    """
+    from hybrid_qp.control.formulation import formulation_path, load_formulation
+    from hybrid_qp.sim.scenario import load_scenario, planned_steps, scenario_path
+
+    # (kind, name) -> (file, overrides, index): a name means one variant
+    known: dict[tuple[str, str], tuple[str, tuple[Override, ...], int]] = {}
+    for k, (nm, fl, _) in enumerate(scenarios):
+        known[("scenario", nm)] = (fl, (), k)
+    for k, (nm, fl, _) in enumerate(formulations):
+        known[("formulation", nm)] = (fl, (), k)
+    cells = [(i, j) for i in range(len(scenarios)) for j in range(len(formulations))]
+    seen = set(cells)
+
+    def register(kind: str, nm: str, fl: str, ov: tuple[Override, ...], entry: Any,
+                 fld: str) -> int:
+        had = known.get((kind, nm))
+        if had is not None:
+            if (had[0], had[1]) != (fl, ov):
+                raise ScenarioError(f"{kind} name {nm!r} would mean two variants ({had[0]} "
+                                    f"{list(had[1])} and {fl} {list(ov)}): rows would "
+                                    "collide; vary a value so that the names differ", src,
+                                    fld, nm)
+            return had[2]
+        table = scenarios if kind == "scenario" else formulations
+        table.append(entry)
+        known[(kind, nm)] = (fl, ov, len(table) - 1)
+        if ov:
+            overrides.append((kind, nm, ov))
+        return len(table) - 1
+
+    for sw in sweeps:
+        sc_idx: list[int] = []
+        for k, spec in enumerate(sw.scenarios):
+            fld = sw.spec_field("scenario", k)
+            sc, rp = _load_file("scenario", spec, base, src, fld, scenario_path, load_scenario)
+            for ov, suffix in variants(sw.grid["scenario"]):
+                nm = variant_name(sc.name, suffix, src, f"{sw.field}.grid")
+                var = sc
+                if ov:
+                    try:
+                        var = load_variant("scenario", rp, ov, nm)
+                    except ConfigError as exc:
+                        shown = _shown_ov("scenario", ov)
+                        raise ScenarioError(f"scenario variant {nm!r} ({shown}): {exc}", src,
+                                            f"{sw.field}.grid", shown) from None
+                if duration is not None:
+                    try:
+                        planned_steps(duration, var.dt, src, "duration")
+                    except ScenarioError as exc:
+                        raise ScenarioError(f"{bare_message(exc)} (scenario {nm!r} of "
+                                            f"{sw.field})", src, "duration", duration) from None
+                sc_idx.append(register("scenario", nm, str(rp), ov,
+                                       (nm, str(rp), float(var.duration)), fld))
+        fo_idx: list[int] = []
+        for k, spec in enumerate(sw.formulations):
+            fld = sw.spec_field("formulation", k)
+            fc, rp = _load_file("formulation", spec, base, src, fld, formulation_path,
+                                load_formulation)
+            for ov, suffix in variants(sw.grid["formulation"]):
+                nm = variant_name(fc.name, suffix, src, f"{sw.field}.grid")
+                var = fc
+                if ov:
+                    try:
+                        var = load_variant("formulation", rp, ov, nm)
+                    except ConfigError as exc:
+                        shown = _shown_ov("formulation", ov)
+                        raise ScenarioError(f"formulation variant {nm!r} ({shown}): {exc}",
+                                            src, f"{sw.field}.grid", shown) from None
+                fo_idx.append(register("formulation", nm, str(rp), ov,
+                                       (nm, str(rp), var.solver_label), fld))
+        for i in sc_idx:
+            for j in fo_idx:
+                if (i, j) in seen:
+                    raise ScenarioError(f"the cell ({scenarios[i][0]}, {formulations[j][0]}) "
+                                        "is already in the matrix", src, sw.field)
+                seen.add((i, j))
+                cells.append((i, j))
+                if len(cells) * repeat > MAX_RUNS:
+                    raise ScenarioError(f"the matrix with its sweeps has more than "
+                                        f"{MAX_RUNS} runs (repeat {repeat})", src, sw.field)
+    return tuple(cells)
+
+
+def _shown_ov(kind: str, ov: tuple[Override, ...]) -> str:
+    """``scenario.terrain.seed=3;...``: the overrides as the grid keys spell them."""
+    return format_overrides([(f"{kind}.{k}", v) for k, v in ov])
 
 
 def bench_path(name_or_path: str | Path) -> Path:

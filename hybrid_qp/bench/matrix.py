@@ -4,10 +4,11 @@
 ``results.csv``, skips every run whose ``(scenario, formulation, repeat)`` row exists,
 records from their files the runs a killed bench finished without writing their row
 (:func:`~hybrid_qp.bench.results.recover`), and runs the rest in worker processes
-(:mod:`hybrid_qp.bench.pool`) or inline. So an interrupted matrix loses no finished run and
-redoes none; delete a row to redo it. Only this (parent) process writes ``results.csv``,
-``errors/<run>.txt`` (the traceback of a run that raised), ``summary.md`` and, once the
-whole matrix has finished, the RESULTS.md splice.
+(:mod:`hybrid_qp.bench.pool`, the default engine), on a Ray cluster
+(:mod:`hybrid_qp.bench.ray_engine`, ``engine="ray"``) or inline. So an interrupted matrix
+loses no finished run and redoes none; delete a row to redo it. Only this (parent) process
+writes ``results.csv``, ``errors/<run>.txt`` (the traceback of a run that raised),
+``summary.md`` and, once the whole matrix has finished, the RESULTS.md splice.
 
 Results directory::
 
@@ -46,7 +47,10 @@ from hybrid_qp.exceptions import HybridQPError, OutputError
 from hybrid_qp.output import check_output_path, own_names
 from hybrid_qp.progress import ProgressBar
 
-__all__ = ["default_run", "run_bench"]
+__all__ = ["ENGINES", "default_run", "run_bench"]
+
+ENGINES = ("pool", "ray")
+"""Where the runs go: local worker processes (default) or Ray tasks."""
 
 
 def default_run(scenario: str, formulation: str, out_dir: Path, *, duration: float | None,
@@ -93,7 +97,8 @@ def _results_dir(root: Path) -> Path:
 
 def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int | None = None,
               progress: bool = True, run_fn: RunFunction | None = None, inline: bool = False,
-              command: str | None = None) -> list[dict[str, str]]:
+              command: str | None = None, engine: str = "pool",
+              address: str | None = None) -> list[dict[str, str]]:
     """Run (or resume) the matrix; write ``results.csv``, ``summary.md`` and RESULTS.md.
 
     Args:
@@ -106,6 +111,10 @@ def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int |
         inline: Run in this process, one after another, without a pool (debugging,
             profiling, tests).
         command: The command line quoted in summary.md (default: this process's argv).
+        engine: ``"pool"`` (local worker processes, :mod:`hybrid_qp.bench.pool`) or
+            ``"ray"`` (Ray tasks, :mod:`hybrid_qp.bench.ray_engine`); both record the same
+            rows through the same ``record``.
+        address: The Ray cluster to join (``engine="ray"`` only; None: a local one).
 
     Returns:
         The rows of the matrix, in matrix order (``status == "pending"`` for runs not
@@ -121,6 +130,10 @@ def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int |
     n_jobs = config.jobs if jobs is None else jobs
     if n_jobs < 1:
         raise HybridQPError(f"jobs must be >= 1, got {n_jobs}")
+    if engine not in ENGINES:
+        raise HybridQPError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if address is not None and engine != "ray":
+        raise HybridQPError(f"address {address!r} is for engine 'ray', not {engine!r}")
     fn: RunFunction = run_fn if run_fn is not None else default_run
     cmd = command if command is not None else shlex.join(["hybrid-qp", *sys.argv[1:]])
     csv_path = root / RESULTS_CSV
@@ -167,6 +180,10 @@ def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int |
             if inline:
                 for r in pending:
                     record(r, execute(r, fn))
+            elif pending and engine == "ray":
+                from hybrid_qp.bench.ray_engine import run_on_ray  # ray: imported lazily
+
+                run_on_ray(pending, n_jobs, fn, record, address=address)
             elif pending:
                 run_in_pool(pending, n_jobs, fn, record)
         except KeyboardInterrupt:

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 from hybrid_qp.bench.config import BenchRun
 from hybrid_qp.bench.results import RunOutcome, error_status
+from hybrid_qp.bench.sweep import load_variant
 
 __all__ = ["WORKER_DIED", "Record", "RunFunction", "execute", "run_in_pool"]
 
@@ -45,6 +46,9 @@ Record = Callable[[BenchRun, RunOutcome], None]
 class RunFunction(Protocol):
     """``run(scenario, formulation, out_dir, *, duration, progress)`` (as run_experiment's).
 
+    ``scenario``/``formulation`` are file paths, or for a sweep cell the loaded
+    :class:`~hybrid_qp.sim.scenario.Scenario` / ``FormulationConfig`` variant.
+
     Must be picklable (a module-level function) to run in a worker process; it returns an
     object with ``status`` (str), ``wall_time`` [s], ``steps`` (int) and ``metrics`` (dict).
     """
@@ -54,11 +58,23 @@ class RunFunction(Protocol):
 
 
 def execute(run: BenchRun, run_fn: RunFunction) -> RunOutcome:
-    """Worker body: one run; an exception becomes an ``error:`` outcome."""
+    """Worker body: one run; an exception becomes an ``error:`` outcome.
+
+    The run function gets the cell's files, or for a sweep cell
+    (:mod:`hybrid_qp.bench.sweep`) the variant built from them here, in the worker.
+    This is the one body of both engines (this pool and :mod:`hybrid_qp.bench.ray_engine`).
+    """
     t0 = time.perf_counter()
     try:
-        res = run_fn(run.scenario_file, run.formulation_file, run.run_dir,
-                     duration=run.duration, progress=False)
+        scenario: Any = run.scenario_file
+        formulation: Any = run.formulation_file
+        if run.scenario_overrides:
+            scenario = load_variant("scenario", scenario, run.scenario_overrides, run.scenario)
+        if run.formulation_overrides:
+            formulation = load_variant("formulation", formulation, run.formulation_overrides,
+                                       run.formulation)
+        res = run_fn(scenario, formulation, run.run_dir, duration=run.duration,
+                     progress=False)
     except Exception as exc:  # any failure of one run is that run's row, never the matrix's
         return RunOutcome(status=error_status(exc), wall_time=time.perf_counter() - t0,
                           traceback=traceback.format_exc())

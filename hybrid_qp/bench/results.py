@@ -2,7 +2,8 @@
 
 Columns: :data:`FIXED_COLUMNS` (``scenario, formulation, solver, repeat, status, run_dir,
 wall_time, steps, fraction_completed``), ``error_log`` (the traceback file of a run that
-raised), then the run's metrics flattened (the keys of ``metrics.json``; nested dicts joined
+raised), ``overrides`` (a sweep cell's dotted overrides, ``key=value;...``), then the run's
+metrics flattened (the keys of ``metrics.json``; nested dicts joined
 with ``.``, lists with ``;``, None as an empty cell). A row is keyed by
 ``(scenario, formulation, repeat)``. The file is rewritten whole after every finished run
 (:func:`hybrid_qp.atomic.write_text_atomic`), so a reader or a kill at any moment sees a
@@ -31,6 +32,7 @@ from typing import Any
 
 from hybrid_qp.atomic import write_text_atomic
 from hybrid_qp.bench.config import BenchConfig, BenchRun
+from hybrid_qp.bench.sweep import format_overrides
 from hybrid_qp.exceptions import ScenarioError
 
 __all__ = [
@@ -137,6 +139,10 @@ def result_row(run: BenchRun, outcome: RunOutcome, error_log: Path | None = None
     }
     if error_log is not None:
         row["error_log"] = str(error_log)
+    if run.scenario_overrides or run.formulation_overrides:
+        row["overrides"] = format_overrides(
+            [(f"scenario.{k}", v) for k, v in run.scenario_overrides]
+            + [(f"formulation.{k}", v) for k, v in run.formulation_overrides])
     for k, v in flatten_metrics(outcome.metrics).items():
         row.setdefault(k, v)  # the bench's own columns win over same-named metrics
     return row
