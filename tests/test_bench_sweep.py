@@ -218,3 +218,15 @@ def test_shipped_sweep_has_100_unique_runs() -> None:
     assert len({r.scenario for r in runs}) == 10 and len({r.formulation for r in runs}) == 10
     assert {dict(r.scenario_overrides)["terrain.seed"] for r in runs} == set(range(10))
     assert cfg.out == REPO / "benchmarks" / "results" / "sweep"
+
+
+def test_summary_counts_the_sweep_cells(tmp_path: Path) -> None:
+    from hybrid_qp.bench.report import report_body
+    from hybrid_qp.bench.results import matrix_rows
+
+    cfg = load_bench(bench(tmp_path, SWEEP))
+    rows, n = matrix_rows(cfg, [])
+    body = report_body(cfg, rows, "cmd", {}, n)
+    assert ("Matrix: 12 cells of 3 scenario and 4 formulation variant(s) (sweeps: each row's "
+            "overrides in results.csv) x 1 repeat(s) = 12 runs, duration override 2 s; "
+            "0 finished (0 error(s)), 12 pending.") in body

@@ -117,11 +117,15 @@ def report_body(config: BenchConfig, rows: Sequence[dict[str, str]], command: st
     n_runs = len(config.runs())
     dur = (f"duration override {config.duration:g} s" if config.duration is not None
            else "each scenario's own duration")
+    shape = (f"{len(config.scenarios)} scenario(s) x {len(config.formulations)} "
+             "formulation(s)" if config.cells is None else
+             f"{len(config.pairs())} cells of {len(config.scenarios)} scenario and "
+             f"{len(config.formulations)} formulation variant(s) (sweeps: each row's "
+             "overrides in results.csv)")
     lines = [
         f"Command: `{command}`",
         "",
-        f"Matrix: {len(config.scenarios)} scenario(s) x {len(config.formulations)} "
-        f"formulation(s) x {config.repeat} repeat(s) = {n_runs} runs, {dur}; "
+        f"Matrix: {shape} x {config.repeat} repeat(s) = {n_runs} runs, {dur}; "
         f"{n_runs - n_pending} finished ({n_err} error(s)), {n_pending} pending.",
         "",
         f"Machine: {machine.get('platform', '?')}; CPU {machine.get('cpu', '?')}, "
