@@ -27,6 +27,9 @@ python benchmarks/engine_table.py --results-md benchmarks/RESULTS.md
 rm -rf benchmarks/results/mujoco
 hybrid-qp bench benchmarks/bench_mujoco.toml --no-progress
 python benchmarks/mujoco_table.py --results-md benchmarks/RESULTS.md
+rm -rf benchmarks/results/sweep
+hybrid-qp bench benchmarks/bench_sweep.toml --engine ray --no-progress
+python benchmarks/sweep_table.py --results-md benchmarks/RESULTS.md
 # step_time.py times PlaCo when its venv exists: bash benchmarks/placo_venv.sh (once).
 # Not run here (about 2 h on 2 cores): the tip-over ablation on five seed terrains,
 #   hybrid-qp bench benchmarks/bench_tip_seeds.toml --no-progress

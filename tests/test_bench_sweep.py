@@ -230,3 +230,34 @@ def test_summary_counts_the_sweep_cells(tmp_path: Path) -> None:
     assert ("Matrix: 12 cells of 3 scenario and 4 formulation variant(s) (sweeps: each row's "
             "overrides in results.csv) x 1 repeat(s) = 12 runs, duration override 2 s; "
             "0 finished (0 error(s)), 12 pending.") in body
+
+
+def _fake(scenario: object, formulation: object, out_dir: Path, *, duration: float | None,
+          progress: bool) -> object:
+    from test_bench import FakeSummary
+
+    return FakeSummary(out_dir, "completed", 1, 0.0, {"n_steps": 1})
+
+
+def test_resume_refuses_rows_made_with_other_overrides(tmp_path: Path) -> None:
+    from hybrid_qp.bench import read_results, run_bench
+    from hybrid_qp.exceptions import HybridQPError
+
+    text = ('name = "o"\nduration = 1.0\n[[sweep]]\nscenario = "short_bump"\n'
+            'formulation = "paper_pinv"\n[sweep.grid]\n"formulation.gains.kappa" = [2.0, 3.0]\n'
+            '"formulation.gains.null_space" = [1.0]\n')
+    p = bench(tmp_path, text)
+    rows = run_bench(load_bench(p), run_fn=_fake, inline=True, progress=False, command="c")
+    assert [r["overrides"] for r in rows] == [
+        "formulation.gains.kappa=2;formulation.gains.null_space=1",
+        "formulation.gains.kappa=3;formulation.gains.null_space=1"]
+    # the same grid: resumed, nothing to redo
+    again = run_bench(load_bench(p), run_fn=_seen, inline=True, progress=False, command="c")
+    assert [r["status"] for r in again] == ["completed", "completed"]
+    # the single-valued key changed: same names, other runs; refused, rows kept
+    p.write_text(text.replace("null_space\" = [1.0]", "null_space\" = [0.5]"))
+    with pytest.raises(HybridQPError, match=r"made with overrides 'formulation.gains.kappa=2;"
+                       r"formulation.gains.null_space=1', the bench file now asks for "
+                       r"'formulation.gains.kappa=2;formulation.gains.null_space=0.5'"):
+        run_bench(load_bench(p), run_fn=_seen, inline=True, progress=False, command="c")
+    assert len(read_results(tmp_path / "results" / "o" / "results.csv")) == 2

@@ -95,6 +95,27 @@ def _results_dir(root: Path) -> Path:
     return root
 
 
+def _check_overrides(csv_path: Path, rows: list[dict[str, str]], runs: list[BenchRun]) -> None:
+    """A row resumed for a run must have been made with the run's overrides.
+
+    A sweep variant is named by its varying values only, so editing a single-valued grid key
+    keeps the names; without this check the old rows would be taken as done.
+
+    Raises:
+        HybridQPError: naming the row and both override sets.
+    """
+    want = {r.key: result_row(r, RunOutcome(status="", wall_time=0.0)).get("overrides", "")
+            for r in runs}
+    for row in rows:
+        k = row_key(row)
+        if k in want and row.get("overrides", "") != want[k]:
+            raise HybridQPError(
+                f"{csv_path}: the row of {k} was made with overrides "
+                f"{row.get('overrides', '') or '(none)'!r}, the bench file now asks for "
+                f"{want[k] or '(none)'!r}; delete that row (or the results) to redo it, or "
+                "give a new --out")
+
+
 def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int | None = None,
               progress: bool = True, run_fn: RunFunction | None = None, inline: bool = False,
               command: str | None = None, engine: str = "pool",
@@ -141,6 +162,7 @@ def run_bench(config: BenchConfig, *, out: str | Path | None = None, jobs: int |
     lock = threading.Lock()
     with exclusive_lock(root):
         rows = read_results(csv_path)
+        _check_overrides(csv_path, rows, runs)
         done = {row_key(r) for r in rows}
         bar = ProgressBar(len(runs), progress, config.name,
                           start=sum(r.key in done for r in runs))

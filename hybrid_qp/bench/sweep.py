@@ -26,7 +26,9 @@ variants is an error), as must cells.
 
 The worker rebuilds a variant from its file and overrides (:func:`load_variant`), so a
 variant travels as ``(file, overrides)``; ``results.csv`` records the overrides of each row
-in its ``overrides`` column (``scenario.terrain.seed=3;formulation.gains.kappa=4``).
+in its ``overrides`` column (``scenario.terrain.seed=3;formulation.gains.kappa=4``), and a
+resumed bench refuses a row whose overrides differ from its run's (a single-valued key
+edited keeps the names: :func:`hybrid_qp.bench.matrix.run_bench`).
 """
 
 from __future__ import annotations
