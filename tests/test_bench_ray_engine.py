@@ -244,3 +244,27 @@ def test_stopped_or_killed_ray_bench_resumes_without_duplicates(tmp_path: Path,
     redone = {tuple(c["key"][:2]) for c in calls(log)[n_calls:]}
     assert redone == {(s, f) for s, f, _ in set(after) - set(before)}
     assert all(r["status"] == "completed" for r in rows)
+
+
+def test_the_package_imports_without_ray() -> None:
+    code = ("import sys\nimport hybrid_qp, hybrid_qp.cli, hybrid_qp.bench.matrix, "
+            "hybrid_qp.bench.ray_engine\nprint('ray' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=str(REPO)).stdout
+    assert out.strip() == "False"
+
+
+def test_without_ray_and_bad_engine_arguments_are_clear_errors(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hybrid_qp.exceptions import HybridQPError
+
+    cfg = load_bench(write_bench(tmp_path))
+    with pytest.raises(HybridQPError, match="engine must be one of pool, ray, got 'dask'"):
+        run_bench(cfg, engine="dask", progress=False, command="c")
+    with pytest.raises(HybridQPError, match="address 'auto' is for engine 'ray'"):
+        run_bench(cfg, address="auto", progress=False, command="c")
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(HybridQPError, match=r"--engine ray needs Ray: pip install"):
+        run_bench(cfg, engine="ray", run_fn=FakeRun(tmp_path / "l", cfg.out / "results.csv"),
+                  progress=False, command="c")
+    assert read_results(cfg.out / "results.csv") == []  # nothing recorded, nothing lost
