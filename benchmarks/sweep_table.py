@@ -36,8 +36,8 @@ FIGURE = HERE / "figures" / "sweep_distribution.png"
 FORMULATIONS = ("paper_pinv", "pinv_tipover", "qp_qpsolvers_daqp", "qp_qpsolvers_piqp",
                 "qp_tipover_daqp")
 """The bench file's formulations, in its order (the table's and the figure's)."""
-COMMAND = ("hybrid-qp bench benchmarks/bench_sweep.toml --engine ray, then "
-           "python benchmarks/sweep_table.py --results-md benchmarks/RESULTS.md")
+COMMAND = ("`hybrid-qp bench benchmarks/bench_sweep.toml --engine ray`, then "
+           "`python benchmarks/sweep_table.py --results-md benchmarks/RESULTS.md`")
 
 
 def _overrides(row: dict[str, str]) -> dict[str, str]:
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     figure(rows, Path(args.figure))
     n = Counter(r["status"] for r in rows)
     body = "\n".join([
-        f"Command: `{COMMAND}`", "",
+        f"Command: {COMMAND}", "",
         f"{len(rows)} runs: {_statuses(rows)}. Statuses as in hybrid_qp/validity.py; the "
         "per-run table (every run, its status, all metrics) is "
         "`benchmarks/results/sweep/summary.md`, the rows `benchmarks/results/sweep/results.csv`.",
