@@ -99,10 +99,11 @@ def run_on_ray(runs: Sequence[BenchRun], jobs: int, run_fn: RunFunction, record:
             raise HybridQPError(f"cannot start or join {where}: {type(exc).__name__}: "
                                 f"{' '.join(str(exc).split())}") from None
         started = True
-    task = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(execute)
-    refs = {task.remote(r, run_fn): r for r in runs}
-    waiting = list(refs)
+    waiting: list[Any] = []
     try:
+        task = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(execute)
+        refs = {task.remote(r, run_fn): r for r in runs}
+        waiting = list(refs)
         while waiting:
             ready, waiting = ray.wait(waiting, num_returns=1)
             for ref in ready:
