@@ -31,6 +31,7 @@ def _cmd_summary(a: argparse.Namespace) -> int:
 _LAZY: dict[str, tuple[str, str]] = {
     "equations": ("hybrid_qp.robot.symbolic", "cli_equations"),
     "urdf": ("hybrid_qp.robot.urdf", "cli_urdf"),
+    "import-urdf": ("hybrid_qp.robot.urdf_import", "cli_import_urdf"),
     "mjcf": ("hybrid_qp.sim.mujoco.mjcf", "cli_mjcf"),
     "analyze": ("hybrid_qp.partition", "cli_analyze"),
     "run": ("hybrid_qp.experiment", "cli_run"),
@@ -74,6 +75,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true",
                    help="replace an existing URDF written by hybrid-qp (never another file)")
     cmds["urdf"] = _lazy("urdf")
+
+    s = sub.add_parser("import-urdf", help="import a URDF as a robot description (D-H rows)")
+    s.add_argument("file", help="the URDF file")
+    s.add_argument("--out", required=True, help="output description .toml")
+    s.add_argument("--mapping", default=None,
+                   help="mapping TOML: limbs (end links), wheels, locked joints, q0 / SRDF")
+    s.add_argument("--force", action="store_true",
+                   help="replace a description written by import-urdf (never another file)")
+    cmds["import-urdf"] = _lazy("import-urdf")
 
     s = sub.add_parser("mjcf", help="export a robot description as MuJoCo MJCF (flat ground)")
     s.add_argument("--robot", default="silo4")
