@@ -71,6 +71,7 @@ Mapping TOML (every field optional)::
     end = "wheel_1"                   # the limb's end link
     start = "pelvis"                  # optional: the rigid-body link it hangs from (checked)
     radius = 0.124                    # optional wheel radius [m]
+    end_kind = "lockable_wheel"       # optional: a wheel held still to walk on
 """
 
 from __future__ import annotations
@@ -378,13 +379,15 @@ def read_srdf_state(path: str | Path, state: str) -> dict[str, float]:
 @dataclass(frozen=True)
 class LimbSpec:
     """One limb of a mapping: its name, kind (``None``: inferred), end link, optional start
-    link and wheel radius [m]."""
+    link, wheel radius [m] and end kind (``lockable_wheel`` for a wheel that is held to walk
+    on; default ``wheel``, ``foot`` or ``hand``)."""
 
     name: str | None
     kind: str | None
     end: str
     start: str | None = None
     radius: float | None = None
+    end_kind: str | None = None
 
 
 @dataclass(frozen=True)
@@ -420,10 +423,13 @@ def parse_mapping(data: dict[str, Any], source: str | Path = "<dict>") -> Import
             kind = lf.str("kind", None, choices=("leg", "arm")) if lf.has("kind") else None
             radius = (lf.float("radius", min=0.0, strict_min=True, max=10.0, unit="m")
                       if lf.has("radius") else None)
+            end_kind = (lf.str("end_kind", None, choices=("wheel", "lockable_wheel"))
+                        if lf.has("end_kind") else None)
             limbs.append(LimbSpec(lf.name("name") if lf.has("name") else None, kind,
                                   lf.str("end"),
-                                  lf.str("start") if lf.has("start") else None, radius))
-            lf.check_unknown(["name", "kind", "end", "start", "radius"])
+                                  lf.str("start") if lf.has("start") else None, radius,
+                                  end_kind))
+            lf.check_unknown(["name", "kind", "end", "start", "radius", "end_kind"])
         limbs = tuple(limbs)
     mapping = ImportMapping(
         name=f.name("name") if f.has("name") else None,
@@ -902,10 +908,14 @@ class _Importer:
                                        "contact point", self.src, "joint", wj.name)
             n = _unit(n)
             E_b = _pose(np.column_stack([np.cross(u, n), u, n]), c - radius * n)
-            end_kind = "wheel"
+            end_kind = spec.end_kind or "wheel"
             end_link = wj.child
             end_parent = wj.parent
         else:
+            if spec.end_kind is not None:
+                raise DescriptionError(f"end_kind {spec.end_kind!r} needs a wheel; the limb "
+                                       f"ending at {spec.end!r} has none", m.source,
+                                       f"limbs[{k}].end_kind", spec.end_kind)
             radius = 0.0
             Te = self.pose(spec.end, q0pose)
             if kind == "leg":
