@@ -53,7 +53,7 @@ def test_mjcf_of_every_shipped_robot_compiles_and_matches_the_kinematics(robot, 
     for li in km.limbs:  # the wheel hubs and axles where the kinematics puts them
         C = km.frame_pose(li.carrier_frame, qj, T)
         if li.wheel is not None:
-            b = m.body(f"{li.limb.name}/wheel").id
+            b = m.body(km.joint_names[li.wheel]).id
             np.testing.assert_allclose(d.xpos[b], C.translation, atol=1e-12)
             np.testing.assert_allclose(d.xmat[b].reshape(3, 3)[:, 2], C.rotation[:, 2],
                                        atol=1e-12)
@@ -66,7 +66,8 @@ def _forward_rates(km: KinematicsModel, w: float) -> np.ndarray:
     qd = np.zeros(km.n_joints)
     for li in km.legs:
         E = km.T_B_E(km.limbs.index(li), km.q0)
-        qd[km.joint_names.index(li.limb.name + "/wheel")] = w * np.sign(E.rotation[0, 0])
+        assert li.wheel is not None
+        qd[li.wheel] = w * np.sign(E.rotation[0, 0])
     return qd
 
 

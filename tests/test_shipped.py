@@ -73,7 +73,7 @@ def test_robots_are_the_checkout_descriptions():
     (scenario_path, ScenarioError, _stems(*SCENARIO_DIRS)),
     (formulation_path, FormulationError, _stems(REPO / "formulations")),
     (bench_path, ScenarioError, _stems(REPO / "benchmarks", pattern="bench_*.toml")),
-    (robot_path, DescriptionError, ["rover", "silo4"]),
+    (robot_path, DescriptionError, ["anymal", "centauro", "rover", "silo4", "solo12"]),
 ], ids=["scenario", "formulation", "bench", "robot"])
 def test_an_unknown_name_lists_every_shipped_name(resolve, error, names):
     with pytest.raises(error) as info:
