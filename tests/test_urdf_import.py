@@ -195,6 +195,7 @@ def test_random_urdf_round_trip(tmp_path, seed):
     path = tmp_path / "randbot.urdf"
     path.write_text(random_urdf(seed))
     mapping = parse_mapping({"lock": ["sensor_joint"], "q0": {"torso_yaw": 0.3},
+                             "passive": ["j0_3"],
                              "limbs": [{"name": f"leg{i}", "end": f"wheel{i}"}
                                        for i in range(4)]
                              + [{"name": "arm", "kind": "arm", "end": "a5"}]})
@@ -204,6 +205,10 @@ def test_random_urdf_round_trip(tmp_path, seed):
     assert [lb.joints[-1].role for lb in desc.legs] == ["wheel"] * 4  # both wheel forms
     assert all(lb.end.radius == pytest.approx(0.1) for lb in desc.legs)
     assert desc.limbs[3].joints[3].type == "prismatic"
+    assert [j.role for j in desc.limbs[0].joints] == ["active"] * 3 + ["passive", "wheel"]
+    # with the sensor locked, torso_yaw carries the arm only: the arm's first joint
+    assert "sensor_joint" in res.locked and "torso_yaw" not in res.locked
+    assert desc.arms[0].joints[0].name == "torso_yaw" and desc.arms[0].joints[0].q0 == 0.3
     err = roundtrip_errors(path, res)
     assert max(err.values()) < TOL, err
     # the written TOML reads back to the same description
@@ -237,6 +242,22 @@ def test_bad_inputs(tmp_path):
         import_urdf(path, parse_mapping({"limbs": [{"end": "nolink"}]}))
     with pytest.raises(DescriptionError, match="srdf_state"):
         parse_mapping({"srdf": "x.srdf"})
+    with pytest.raises(DescriptionError, match="limbs\\[0\\].*unknown.*'ends'|ends"):
+        parse_mapping({"limbs": [{"end": "a5", "ends": "x"}]})
+    with pytest.raises(DescriptionError, match="end_kind.*needs a wheel"):
+        import_urdf(path, parse_mapping({
+            "lock": ["sensor_joint"],
+            "limbs": [{"name": f"leg{i}", "end": f"wheel{i}"} for i in range(4)]
+            + [{"name": "arm", "kind": "arm", "end": "a5", "end_kind": "lockable_wheel"}]}))
+    # no mapping: an inference's error names the URDF
+    (tmp_path / "nowheel.urdf").write_text(
+        "<robot name='r'><link name='b'><inertial><mass value='1'/></inertial></link>"
+        "<link name='c'/><joint name='j' type='continuous'><parent link='b'/>"
+        "<child link='c'/><axis xyz='0 0 1'/></joint></robot>")
+    with pytest.raises(DescriptionError, match="nowheel.urdf.*no collision cylinder.*wheels"):
+        import_urdf(tmp_path / "nowheel.urdf")
+    res = import_urdf(tmp_path / "nowheel.urdf", parse_mapping({"wheels": []}))
+    assert res.data["limbs"][0]["end"]["kind"] == "foot"
     (tmp_path / "bad.urdf").write_text("<robot><link name='a'/><joint name='j' "
                                        "type='floating'><parent link='a'/><child link='a'/>"
                                        "</joint></robot>")

@@ -971,9 +971,12 @@ class _Importer:
                                                     f"collision {kind} of {wj.child}")
             return radius, centre
         if spec.radius is None:
-            raise DescriptionError(f"wheel link {wj.child!r} has no collision cylinder along "
-                                   "its axis nor sphere: give the limb's radius in a mapping",
-                                   self.m.source, f"limbs[{k}].radius")
+            raise DescriptionError(
+                f"wheel joint {wj.name!r} (the chain's last joint, {wj.type}"
+                + (" without limits" if wj.type == "revolute" else "") + f"): its link "
+                f"{wj.child!r} has no collision cylinder along its axis nor sphere: give the "
+                "limb's radius in a mapping, or list the wheels there (wheels = [] if it is "
+                "not a wheel)", self.m.source, f"limbs[{k}].radius")
         return spec.radius, np.zeros(3)
 
     def body(self, rigid: set[str], qlock: dict[str, float],
@@ -1005,7 +1008,9 @@ def import_urdf(path: str | Path, mapping: ImportMapping | None = None) -> Impor
     Raises:
         DescriptionError: a URDF or mapping problem, naming the file, field and value.
     """
-    return _Importer(read_urdf(path), mapping or ImportMapping()).run()
+    tree = read_urdf(path)
+    # without a mapping, an inference's error names the URDF (its mapping is the defaults)
+    return _Importer(tree, mapping or ImportMapping(source=f"{path} (no mapping)")).run()
 
 
 # --------------------------------------------------------------------------- TOML output
