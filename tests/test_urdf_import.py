@@ -87,12 +87,12 @@ def roundtrip_errors(urdf: Path | str, result: ImportResult, n: int = 20, seed: 
             if name not in result.locked:
                 _set(om, qo, name, v)
         for limb, jn in limb_joints:
-            j = descj[(limb, jn)]
-            if trial == 0 or j.role == "locked":
-                v = j.q0
+            dj = descj[(limb, jn)]
+            if trial == 0 or dj.role == "locked":
+                v = dj.q0
             else:
-                lo = j.lower if math.isfinite(j.lower) else -math.pi
-                hi = j.upper if math.isfinite(j.upper) else math.pi
+                lo = dj.lower if math.isfinite(dj.lower) else -math.pi
+                hi = dj.upper if math.isfinite(dj.upper) else math.pi
                 v = rng.uniform(lo, hi)
             _set(om, qo, jn, v)
             _set(em, qe, f"{limb}__{jn}", v)

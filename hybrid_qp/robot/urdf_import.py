@@ -91,6 +91,7 @@ from hybrid_qp.config import Fields, read_text, read_toml
 from hybrid_qp.exceptions import DescriptionError
 from hybrid_qp.output import check_new_file, starts_with
 from hybrid_qp.robot.description import (
+    MAX_LENGTH,
     MAX_LINK_MASS,
     MAX_PRISMATIC,
     MAX_TURNS,
@@ -420,21 +421,21 @@ def parse_mapping(data: dict[str, Any], source: str | Path = "<dict>") -> Import
     f = Fields(data, source, "", DescriptionError)
     qf = f.table("q0", {})
     q0 = {key: qf.float(key) for key in qf.data}
-    limbs = None
+    limbs: tuple[LimbSpec, ...] | None = None
     if f.has("limbs"):
-        limbs = []
+        specs: list[LimbSpec] = []
         for lf in f.tables("limbs"):
             kind = lf.str("kind", None, choices=("leg", "arm")) if lf.has("kind") else None
-            radius = (lf.float("radius", min=0.0, strict_min=True, max=10.0, unit="m")
+            radius = (lf.float("radius", min=0.0, strict_min=True, max=MAX_LENGTH, unit="m")
                       if lf.has("radius") else None)
             end_kind = (lf.str("end_kind", None, choices=("wheel", "lockable_wheel"))
                         if lf.has("end_kind") else None)
-            limbs.append(LimbSpec(lf.name("name") if lf.has("name") else None, kind,
+            specs.append(LimbSpec(lf.name("name") if lf.has("name") else None, kind,
                                   lf.str("end"),
                                   lf.str("start") if lf.has("start") else None, radius,
                                   end_kind))
             lf.check_unknown(["name", "kind", "end", "start", "radius", "end_kind"])
-        limbs = tuple(limbs)
+        limbs = tuple(specs)
     mapping = ImportMapping(
         name=f.name("name") if f.has("name") else None,
         base=f.str("base") if f.has("base") else None,
@@ -693,8 +694,8 @@ class _Importer:
                 f"joint(s) {', '.join(roots)} carry several chains (a tree): locked at q0, "
                 "the chains hanging from them mount on the body")
         ends = []
-        for js, lfs in groups.items():
-            last = tree.joints[js[-1]]
+        for chain_joints, lfs in groups.items():
+            last = tree.joints[chain_joints[-1]]
             if len(lfs) == 1:
                 ends.append(lfs[0])
             elif last.unbounded or (self.m.wheels and last.name in self.m.wheels):
@@ -791,7 +792,7 @@ class _Importer:
         parse_description(desc, f"<import of {self.src}>")  # the schema's own validation
         return ImportResult(desc, tuple(imported), qlock, dict(self.q0), dict(self.notes))
 
-    def _limits(self, j: UrdfJoint, role: str, where: str) -> dict[str, Any]:
+    def _limits(self, j: UrdfJoint, role: str) -> dict[str, Any]:
         out: dict[str, Any] = {}
         rev = j.type != "prismatic"
         travel = MAX_TURNS * 2.0 * math.pi if rev else MAX_PRISMATIC
@@ -825,9 +826,8 @@ class _Importer:
 
     def _lump(self, link: str, stop: set[str], q: dict[str, float]
               ) -> tuple[float, np.ndarray]:
-        """Mass [kg] and CoM (in B at ``q``) of ``link`` and the links fixed to it (through
-        fixed joints or joints not in ``stop``... i.e. every descendant not past a joint of
-        ``stop``)."""
+        """Mass [kg] and CoM (in B at the configuration ``q``) of ``link`` and of every
+        descendant not past a joint of ``stop``."""
         mass, moment = 0.0, np.zeros(3)
         todo = [link]
         while todo:
@@ -882,7 +882,7 @@ class _Importer:
             jd: dict[str, Any] = {"name": jn, "type": "prismatic" if j.type == "prismatic"
                                   else "revolute", "role": role,
                                   "dh": [row[0], row[1], row[2], row[3]]}
-            jd.update(self._limits(j, role, f"limbs[{k}]"))
+            jd.update(self._limits(j, role))
             if role != "wheel":
                 q0 = min(max(self.q0[jn], jd["lower"]), jd["upper"])
                 if q0 != self.q0[jn]:
