@@ -310,6 +310,19 @@ def test_real_robot_round_trip_and_shipped_file(robot, urdf):
 
 
 @needs_erd
+@pytest.mark.parametrize("urdf", [
+    "anymal_c_simple_description/urdf/anymal.urdf",   # not shipped: imported by inference
+    "laikago_description/urdf/laikago.urdf",
+    "z1_description/urdf/z1.urdf",                     # an arm alone: its one limb a "leg"
+])
+def test_more_example_robot_data_round_trips(urdf):
+    assert ERD is not None
+    res = import_urdf(ERD / urdf)
+    err = roundtrip_errors(ERD / urdf, res, n=5)
+    assert max(err.values()) < TOL, err
+
+
+@needs_erd
 def test_centauro_facts():
     assert ERD is not None
     desc = load_description("centauro")
