@@ -29,7 +29,7 @@ from hybrid_qp.exceptions import (
     TerrainError,
 )
 from hybrid_qp.partition import load_partitions, partitions_path
-from hybrid_qp.robot.description import load_description, robot_path
+from hybrid_qp.robot.description import load_description, robot_path, shipped_robots
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.runner import Simulation
 from hybrid_qp.sim.scenario import MAX_STEPS, SCENARIOS_DIR, load_scenario, planned_steps
@@ -136,7 +136,8 @@ CASES: dict[str, Case] = {
                                 ("unknown joint 'leg9/knee' of robot 'silo4'", "leg1/shoulder")),
     # ------------------------------------------------------------------ scenario: names
     "unknown_robot": Case("scenario", 'robot = "silo4"', 'robot = "silo5"', S, "robot",
-                          ("unknown robot 'silo5'; shipped robots: rover, silo4",)),
+                          ("unknown robot 'silo5'; shipped robots: "
+                           + ", ".join(shipped_robots()),)),
     "name_escapes": Case("scenario", 'name = "short_bump"', 'name = "../../escaped"', S, "name",
                          ("invalid name '../../escaped'", "path separator")),
     "name_empty": Case("scenario", 'name = "short_bump"', 'name = ""', S, "name",
@@ -501,4 +502,5 @@ def test_simulation_names_the_scenario_for_robot_and_stuck_joint():
     with pytest.raises(ScenarioError) as info:
         Simulation(dataclasses.replace(sc, robot="no_such_robot"), fc)
     assert (info.value.source, info.value.field) == (sc.source, "robot")
-    assert "unknown robot 'no_such_robot'; shipped robots: rover, silo4" in str(info.value)
+    assert ("unknown robot 'no_such_robot'; shipped robots: " + ", ".join(shipped_robots())
+            in str(info.value))

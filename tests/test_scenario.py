@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hybrid_qp.exceptions import ScenarioError
-from hybrid_qp.robot.description import load_description, robot_path
+from hybrid_qp.robot.description import load_description, robot_path, shipped_robots
 from hybrid_qp.sim.scenario import load_scenario, parse_scenario
 
 
@@ -38,7 +38,7 @@ def test_an_unknown_robot_names_the_scenario_file_and_field(tmp_path, gait):
     err = info.value
     assert (err.source, err.field, err.value) == (str(path), "robot", "no_such_robot")
     assert str(err) == (f"{path}: robot: unknown robot 'no_such_robot'; shipped robots: "
-                        "rover, silo4")
+                        + ", ".join(shipped_robots()))
 
 
 def test_a_robot_path_resolves_against_the_scenario_file(tmp_path):
