@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import fsolve, minimize_scalar
 
@@ -574,6 +574,9 @@ def test_a_swing_foot_pushed_down_touches_down_and_never_penetrates(silo4_model,
     hip = m.joint_names.index("leg4/hip")
     touched = False
     gap0 = rim_gap(m, terrain, 3, s.qj, s.T_world_B)  # 3 cm, more when the body settles tilted
+    # a random bump under the lifted foot can leave it in the ground before any step (the
+    # example field=[(0.25, 0.5, 0.078125, 0.5)]: gap0 = -4.8 cm): not the case under test
+    assume(gap0 > 0.0)
     for _ in range(int((gap0 + 0.03) / (down * DT)) + 20):  # 3 cm past the ground: it meets it
         qd = np.zeros(m.n_joints)
         qd[active] = rng.normal(0.0, 0.03, active.sum())

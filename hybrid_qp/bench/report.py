@@ -135,10 +135,10 @@ def report_body(config: BenchConfig, rows: Sequence[dict[str, str]], command: st
            + (f" ({machine['commit']})" if "commit" in machine else "")) + ".",
         "",
         results_table(rows, with_repeat=config.repeat > 1),
-        "Metrics as defined in hybrid_qp/metrics.py: path errors are radial distances of the "
-        "legs in contact from their circles; limit violations count steps with a joint "
-        "beyond its limits; step time is one whole control step (measure, build, solve); "
-        "real-time factor = simulated / wall time.",
+        "Metrics as defined in hybrid_qp/metrics.py: path errors are the sideways distances of "
+        "the legs in contact from their side tracks (radial on a circle); limit violations "
+        "count steps with a joint beyond its limits; step time is one whole control step "
+        "(measure, build, solve); real-time factor = simulated / wall time.",
     ]
     return "\n".join(lines) + "\n"
 
