@@ -28,15 +28,20 @@ def _analysis(robot: str, suffix: str = "") -> dict[str, dict]:
 def test_centauro_analysis():
     rows = _analysis("centauro")
     roll = rows["rolling"]
-    # body x, y, yaw, roll, pitch, z desired; 12 no-slip rows known (vy, vz, wz per wheel)
-    assert (roll["n_a"], roll["n_u"], roll["n_d"], roll["n_k"]) == (20, 12, 6, 12)
-    assert (roll["rows"], roll["rank_A"], roll["rank_AB"], roll["nullity"]) == (24, 24, 24, 8)
+    # body x, y, yaw, roll, pitch, z and both arm ends (2 x 6) desired; 12 no-slip rows known
+    # (vy, vz, wz per wheel); 20 leg + 12 arm joints actuated
+    assert (roll["n_a"], roll["n_u"], roll["n_d"], roll["n_k"]) == (32, 12, 18, 12)
+    assert (roll["rows"], roll["rank_A"], roll["rank_AB"], roll["nullity"]) == (36, 36, 36, 8)
     for phase in ("leg1", "leg2", "leg3", "leg4", "none"):
         r = rows[phase]
-        assert r["rank_A"] == r["rank_AB"] == 24, phase  # consistent at the homing pose
+        assert r["n_a"] == 32, phase  # the arm joints actuated walking too
+        assert r["rank_A"] == r["rank_AB"] == r["rows"] == 36, phase  # consistent at q0
         assert r["nullity"] == (1 if phase == "none" else 3)
-    issue = _analysis("centauro", "issue")["rolling"]  # issue 14's set: x, y, yaw desired
-    assert (issue["n_d"], issue["n_k"], issue["rank_A"], issue["nullity"]) == (3, 8, 24, 15)
+    # issue 14's set (x, y, yaw desired): its arms are held (joints known at rate 0, end
+    # twists unknown: 12 more known and unknown quantities than the legs' 8 and 19)
+    issue = _analysis("centauro", "issue")["rolling"]
+    assert (issue["n_d"], issue["n_k"], issue["n_u"]) == (3, 20, 31)
+    assert (issue["rows"], issue["rank_A"], issue["nullity"]) == (36, 36, 15)
 
 
 @pytest.mark.parametrize("robot", ["anymal", "solo12"])
@@ -50,7 +55,7 @@ def test_point_foot_analysis(robot):
 
 
 @pytest.mark.parametrize("scenario,formulation,duration,walking", [
-    ("centauro_roll", "qp_qpsolvers_daqp_no_posture", 2.0, False),
+    ("centauro_roll", "qp_qpsolvers_daqp_no_posture", 2.5, False),
     ("anymal_walk", "qp_qpsolvers_daqp", 4.0, True),
     ("solo12_walk", "qp_qpsolvers_daqp", 4.0, True),
 ])
@@ -74,3 +79,29 @@ def test_short_run_completes(tmp_path, scenario, formulation, duration, walking)
         assert len(phases) >= 2  # a foot swung: a phase other than all-feet-down
     else:
         assert m["time_walking_s"] == 0.0
+
+
+def test_centauro_arms_hold_while_rolling(tmp_path):
+    """Both arms in the loop (centauro.partitions.toml): each arm end holds its start pose in
+    the world to <= 1 cm (the validity default) while the base rolls 0.12 m under it; the arm
+    joints move (they are not held at q0) and stay inside their limits."""
+    res = run_experiment("centauro_roll", "qp_qpsolvers_daqp_no_posture",
+                         tmp_path / "centauro_roll", progress=False)
+    info = json.loads((res.out_dir / "run.json").read_text())
+    m = res.metrics
+    assert res.status == "completed", info.get("violation_details")
+    assert "arm_end_error" not in info["not_checked"]
+    assert set(m["arm_end_error_per_arm"]) == {"arm1", "arm2"}
+    assert m["arm_end_error_max_m"] <= 0.01
+    assert m["arm_end_rot_error_max_rad"] <= 0.01
+    assert m["q_limit_violation_steps"] == 0
+    with open(res.out_dir / "timeseries.csv") as fh:
+        header = fh.readline().strip().split(",")
+        rows = [line.strip().split(",") for line in fh]
+    bx = header.index("base_x")
+    assert float(rows[-1][bx]) - float(rows[0][bx]) > 0.1  # the base moved under the hands
+    for arm in ("arm1", "arm2"):
+        i = header.index(f"q:{arm}/j_{arm}_4")  # the elbow folds as the body advances
+        assert abs(float(rows[-1][i]) - float(rows[0][i])) > 0.01, arm
+        ex = header.index(f"arm_x:{arm}")
+        assert abs(float(rows[-1][ex]) - float(rows[0][ex])) <= 0.01, arm
