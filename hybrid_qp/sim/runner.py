@@ -77,6 +77,7 @@ from hybrid_qp.sim.reference import (
     leg_end_poses,
 )
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
+from hybrid_qp.sim.stance_point import contact_offsets, rows_at_contacts
 from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
 
 if TYPE_CHECKING:
@@ -285,6 +286,10 @@ class Simulation:
         phase = "rolling" if mode == "rolling" else (gphase.phase if gphase else "none")
         part = self.partitions.get(mode, phase)
         system = self.engine.system(part, meas.qj, R)
+        if mode == "walking" and self.scenario.stance_point == "contact":
+            stance_legs = [i for i, s in enumerate(stance) if s]
+            system = rows_at_contacts(system, contact_offsets(
+                m, self.ctx.terrain_map, meas.qj, meas.T_world_B, stance_legs))
         rpy = np.array([meas.roll, meas.pitch, meas.yaw])
         Y_rate, E, des = build_reference(m, system, self.ctx, t, meas.T_world_B, rpy, meas.qj,
                                          mode, gphase, t_clock)

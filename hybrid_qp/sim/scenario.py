@@ -37,7 +37,8 @@ value and the range)::
     [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot file's
                  body_height, else its nominal height at q0), max_heading_error
                  [0, pi/2] rad (0.1; the wheel heading error fed back,
-                 hybrid_qp.sim.reference)
+                 hybrid_qp.sim.reference), stance_point = "leg_end" | "contact"
+                 (where a stance wheel's rows act while walking: hybrid_qp/sim/stance_point.py)
     [faults]     imu_noise_deg [0, 45] deg, wheel_slip [0, 1) (fraction of rotation lost),
                  wheel_slip_noise [0, 1], seed [0, 2^32 - 1],
                  [faults.stuck_joint] joint = "leg2/knee" (a joint of the robot),
@@ -92,6 +93,7 @@ from hybrid_qp.sim.gait import GaitConfig, SwitchConfig, default_com_shift, wave
 from hybrid_qp.sim.mujoco.options import PlantConfig, plant_from_table
 from hybrid_qp.sim.path import Path as ReferencePath
 from hybrid_qp.sim.path import path_from_config
+from hybrid_qp.sim.stance_point import STANCE_POINTS
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 from hybrid_qp.validity import ValidityThresholds
 
@@ -149,6 +151,7 @@ class Scenario:
     k_lat: float = 5.0
     body_height: float | None = None
     max_heading_error: float = 0.1
+    stance_point: str = "leg_end"
     source: str = "<dict>"
     validity: ValidityThresholds = field(default_factory=ValidityThresholds)
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -279,7 +282,8 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     bh = (r.float("body_height", min=0.0, strict_min=True, max=10.0, unit="m")
           if r.has("body_height") else desc.body_height)
     max_heading = r.float("max_heading_error", 0.1, min=0.0, max=math.pi / 2, unit="rad")
-    r.check_unknown(["k_lat", "body_height", "max_heading_error"])
+    stance_point = r.str("stance_point", "leg_end", choices=STANCE_POINTS)
+    r.check_unknown(["k_lat", "body_height", "max_heading_error", "stance_point"])
     faults = _faults(f.table("faults", {}), desc)
     validity = _validity(f.table("validity", {}))
     plant = plant_from_table(f.table("plant", {}))
@@ -294,7 +298,8 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
-                    source=str(source), validity=validity, plant=plant, arm_tasks=arm_tasks)
+                    stance_point=stance_point, source=str(source), validity=validity,
+                    plant=plant, arm_tasks=arm_tasks)
 
 
 def _nominal_feet(desc: RobotDescription) -> dict[str, np.ndarray]:
