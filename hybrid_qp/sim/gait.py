@@ -110,6 +110,10 @@ class GaitConfig:
         max_step: Longest horizontal step from lift-off to foothold [m].
         descent_speed: Speed of the continued descent of a foot not yet down [m/s].
         max_descent: Longest continued descent below the planned foothold [m].
+        com_offset: (2,) the CoM's offset from the body origin in B's x, y at ``q0`` [m]
+            that the shift targets correct for (scenario ``[gait] target = "com"``: the
+            CoM, not the body origin, is put at :meth:`CrawlGait.support_target`'s point;
+            ``(0, 0)``, the default ``"body"``, leaves the targets as they were).
     """
 
     order: tuple[str, ...]
@@ -125,6 +129,7 @@ class GaitConfig:
     max_step: float
     descent_speed: float
     max_descent: float
+    com_offset: tuple[float, float] = (0.0, 0.0)
 
 
 COM_DEPTH_FRACTION = 0.3
@@ -328,6 +333,7 @@ class CrawlGait:
         self._swing_slot = -1
         self._waited = 0.0
         self._boost = 1.0
+        self._yaw = 0.0  # the body yaw of the last at() call [rad]
         self.waits: list[float] = []
         self._next: str | None = None
         self._body_from: np.ndarray | None = None
@@ -389,21 +395,29 @@ class CrawlGait:
 
     def support_target(self, leg: str, feet_W: dict[str, np.ndarray]) -> np.ndarray:
         """Body target (2,) before ``leg`` lifts: from the centre of the feet, the fraction
-        ``com_shift`` (times the waiting boost) of the way to the centroid of the others."""
+        ``com_shift`` (times the waiting boost) of the way to the centroid of the others;
+        less the CoM offset (``cfg.com_offset``, turned by the body yaw of the last
+        :meth:`at` call) when there is one."""
         xy = {k: np.asarray(v, dtype=float)[:2] for k, v in feet_W.items()}
         c_all = np.mean([xy[k] for k in self.cfg.order], axis=0)
         c_support = np.mean([xy[k] for k in self.cfg.order if k != leg], axis=0)
-        return c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
+        target = c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
+        if self.cfg.com_offset != (0.0, 0.0):  # put the CoM there, not the body origin
+            c, s = math.cos(self._yaw), math.sin(self._yaw)
+            ox, oy = self.cfg.com_offset
+            target = target - np.array([c * ox - s * oy, s * ox + c * oy])
+        return target
 
     def at(self, t: float, feet_W: dict[str, np.ndarray],
            margin_next: float | None = None, base_xy: np.ndarray | None = None,
            touching: frozenset[str] | set[str] = frozenset(),
-           t_path: float | None = None) -> GaitPhase:
+           t_path: float | None = None, yaw: float = 0.0) -> GaitPhase:
         """Gait output at ``t`` given the current (measured) leg-end positions in W.
 
         ``touching``: the legs the plant has in contact now (a swing foot in it has touched
         down); ``t_path``: the robot's path progress as a time (default ``t``), near which the
-        footholds' :meth:`progress` is sought.
+        footholds' :meth:`progress` is sought; ``yaw``: the measured body yaw [rad] (turns
+        ``cfg.com_offset`` into W).
 
         The body follows the feet (the paper's "the swing leg is the leader and the body the
         follower"): in each shift phase it moves, with all feet down, from where the last one
@@ -416,6 +430,7 @@ class CrawlGait:
         postponed, and the CoM shift grows towards the support's centroid (a statically
         stable crawl checks stability before lift-off).
         """
+        self._yaw = float(yaw)
         T_slot = self.slot_time()
         touched: str | None = None
         if self._swing is not None:  # a swing under way ends on contact, not on the clock
@@ -473,7 +488,7 @@ class CrawlGait:
             self.t0 += delay
             self._waited += delay
             self._boost = 1.0 + min(self._waited / T_slot, 1.0) * self.cfg.wait_boost
-            return self.at(t, feet_W, margin_next, base_xy, touching, t_path)
+            return self.at(t, feet_W, margin_next, base_xy, touching, t_path, yaw)
         # lift off: plan the swing of `leg`
         self.waits.append(self._waited)
         self._waited, self._boost = 0.0, 1.0

@@ -349,7 +349,7 @@ class Simulation:
                         t_path = sc.path.progress_time(base_xy, t_path)
                     touching = frozenset(lg for lg, s in zip(self.legs, state.stance) if s)
                     gphase = (self.gait.at(t, feet_W, self._margin_next(state), base_xy,
-                                           touching, t_path)
+                                           touching, t_path, float(yaw))
                               if mode == "walking" else None)
                     if sc.switching.criterion == "body":
                         meas = self.plant.measure(state)
@@ -367,7 +367,8 @@ class Simulation:
                         if mode == "walking":
                             t_path = sc.path.progress_time(base_xy, t_path)
                             self.gait.start(t, feet_W)
-                            gphase = self.gait.at(t, feet_W, None, base_xy, touching, t_path)
+                            gphase = self.gait.at(t, feet_W, None, base_xy, touching, t_path,
+                                                  float(yaw))
                         else:
                             gphase = None
                     stance = tuple(gphase is None or gphase.swing != lg for lg in self.legs)

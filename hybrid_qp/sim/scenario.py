@@ -22,7 +22,10 @@ value and the range)::
                  order (legs of the robot), lift_margin [-1, 1], max_wait [0, 600] s,
                  wait_boost [0, 2], clearance [0, 1] m (apex above the map under the
                  step, 0.04), foot_speed (0, 10] m/s (peak, 0.3), max_step (0, 5] m
-                 (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08):
+                 (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08),
+                 target = "body" | "com" (what the shift phases move to the support
+                 target; "com": the CoM at q0, for a robot whose CoM is off its body
+                 origin; default "body"):
                  see hybrid_qp/sim/gait.py and hybrid_qp/sim/swing.py
                  (stability-gated lift-off); order defaults to the robot file's
                  gait_order (robot/description.py), else to the wave gait of the
@@ -246,10 +249,12 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
                                        unit="m"),
                       descent_speed=g.float("descent_speed", 0.05, min=0.0, strict_min=True,
                                             max=10.0, unit="m/s"),
-                      max_descent=g.float("max_descent", 0.08, min=0.0, max=1.0, unit="m"))
+                      max_descent=g.float("max_descent", 0.08, min=0.0, max=1.0, unit="m"),
+                      com_offset=_com_offset(desc, g.str("target", "body",
+                                                         choices=GAIT_TARGETS)))
     g.check_unknown(["order", "cycle", "shift_fraction", "com_shift", "swing_height",
                      "lift_margin", "max_wait", "wait_boost", "clearance", "foot_speed",
-                     "max_step", "descent_speed", "max_descent"])
+                     "max_step", "descent_speed", "max_descent", "target"])
     s = f.table("switching", {})
     max_a = math.radians(MAX_SWITCH_ANGLE_DEG) ** 2
     if s.has("a_deg"):
@@ -300,6 +305,20 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
                     stance_point=stance_point, source=str(source), validity=validity,
                     plant=plant, arm_tasks=arm_tasks)
+
+
+GAIT_TARGETS = ("body", "com")
+"""``[gait] target``: what the shift phases put at the support target, the body origin or
+the CoM (:class:`hybrid_qp.sim.gait.GaitConfig` ``com_offset``)."""
+
+
+def _com_offset(desc: RobotDescription, target: str) -> tuple[float, float]:
+    """``(x, y)`` [m] of the CoM in B at q0 for ``target = "com"``, else ``(0, 0)``."""
+    if target == "body":
+        return (0.0, 0.0)
+    m = KinematicsModel(desc)
+    c = m.com(m.q0)
+    return (float(c[0]), float(c[1]))
 
 
 def _nominal_feet(desc: RobotDescription) -> dict[str, np.ndarray]:
