@@ -176,6 +176,36 @@ def test_com_shift_moves_the_body_towards_the_support_triangle():
     assert local[0] < -0.02 and local[1] < -0.04
 
 
+def test_com_target_puts_the_com_not_the_body_origin_at_the_support_target():
+    """[gait] target = "com": the body target is the "body" target less the CoM offset turned
+    by the yaw given to at(); (0, 0) (target = "body") gives the targets unchanged."""
+    yaw = 0.7
+    off = (0.1, -0.03)
+    ref, com = _gait(), _gait(com_offset=off)
+    feet = _feet(ref, 0.3)
+    for g in (ref, com):
+        g.start(-0.875, feet)
+    a = ref.at(0.5 * 0.875 - 1e-6, feet, yaw=yaw)
+    b = com.at(0.5 * 0.875 - 1e-6, feet, yaw=yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    np.testing.assert_allclose(a.body_p - b.body_p, [c * off[0] - s * off[1],
+                                                     s * off[0] + c * off[1]], atol=1e-12)
+    assert DEFAULTS.gait.com_offset == (0.0, 0.0)
+
+
+def test_gait_target_from_the_scenario_is_the_robots_com_at_q0():
+    from hybrid_qp.exceptions import ScenarioError
+    from hybrid_qp.robot import KinematicsModel, load_description
+
+    sc = parse_scenario({"duration": 1.0, "robot": "centauro", "gait": {"target": "com"}})
+    m = KinematicsModel(load_description("centauro"))
+    c = m.com(m.q0)
+    assert sc.gait.com_offset == pytest.approx((c[0], c[1]), abs=1e-12)
+    assert sc.gait.com_offset[0] > 0.05  # Centauro's CoM sits ahead of its pelvis
+    with pytest.raises(ScenarioError, match="target"):
+        parse_scenario({"duration": 1.0, "gait": {"target": "centre"}})
+
+
 def test_body_holds_during_swings_and_follows_the_feet():
     g = _gait()
     feet = _feet(g, 0.0)

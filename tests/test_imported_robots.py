@@ -105,3 +105,19 @@ def test_centauro_arms_hold_while_rolling(tmp_path):
         assert abs(float(rows[-1][i]) - float(rows[0][i])) > 0.01, arm
         ex = header.index(f"arm_x:{arm}")
         assert abs(float(rows[-1][ex]) - float(rows[0][ex])) <= 0.01, arm
+
+
+def test_centauro_rolls_then_walks_with_its_arms_held(tmp_path):
+    """The first 4 s of centauro_bump: rolling onto the bump, the switch to walking (the first
+    all-feet-down shift, with stance_point = contact and the CoM as the gait's target) while
+    both arm ends hold their start poses in the world to <= 1 cm."""
+    res = run_experiment("centauro_bump", "qp_qpsolvers_daqp_no_posture",
+                         tmp_path / "centauro_bump", duration=4.0, progress=False)
+    info = json.loads((res.out_dir / "run.json").read_text())
+    m = res.metrics
+    assert res.status == "completed", info.get("violation_details")
+    assert [s[1] for s in info["mode_switches"]] == ["walking"]
+    assert 0.5 < info["mode_switches"][0][0] < 3.0  # it rolled first
+    assert m["time_walking_s"] > 1.0
+    assert m["arm_end_error_max_m"] <= 0.01
+    assert m["solver_failures"] == 0 and m["fallback_steps"] == 0
