@@ -53,7 +53,8 @@ def _same_qp(ref, gen):
         assert _diff(getattr(ref, f), getattr(gen, f)) <= TOL * scale, f
 
 
-@pytest.mark.parametrize("name", ["qp_qpsolvers_daqp", "qp_tipover_daqp"])
+@pytest.mark.parametrize("name", ["qp_qpsolvers_daqp", "qp_tipover_daqp",
+                                  "qp_qpsolvers_daqp_q0"])
 def test_qp_data_equal_every_phase(silo4_model, name):
     """H, c, A, b, G, h, lb, ub of the compiled step equal the Python path's to 1e-12."""
     cfg = load_formulation(name)

@@ -167,3 +167,28 @@ def test_ablation_formulations_are_the_base_files_with_k_to_and_the_gain_varied(
     for bench in ("bench_tip.toml", "bench_tip_circle.toml", "bench_tip_seeds.toml"):
         runs = load_bench(bench_dir / bench).runs()
         assert sorted({r.formulation for r in runs}) == sorted(names)
+
+
+def test_posture_reference_q0_relaxes_towards_q0(silo4_model):
+    """[objective] posture: the posture gradient of (17) is 2 K (q_act - ref) with ref the
+    joints' mid-range (default) or q0; a bad value is an error naming the field."""
+    from hybrid_qp.control.formulation import parse_formulation
+    from hybrid_qp.control.objective import actuated_joint_indices, posture_reference
+    from hybrid_qp.exceptions import FormulationError
+
+    parts = load_partitions(partitions_path("silo4"), silo4_model)
+    pb = random_problem(silo4_model, parts, np.random.default_rng(3), "rolling", "rolling")
+    act = actuated_joint_indices(pb)
+    K = np.diag(np.linspace(0.5, 2.0, pb.system.part.n_a))
+    mid = evaluate_objective(silo4_model, pb, 1.0, K)
+    q0 = evaluate_objective(silo4_model, pb, 1.0, K, posture="q0")
+    lo, hi = silo4_model.lower[act], silo4_model.upper[act]
+    np.testing.assert_allclose(mid.grad_posture, 2 * K @ (pb.qj[act] - (lo + hi) / 2),
+                               atol=1e-12)
+    np.testing.assert_allclose(q0.grad_posture, 2 * K @ (pb.qj[act] - silo4_model.q0[act]),
+                               atol=1e-12)
+    assert posture_reference(silo4_model, "mid_range") is silo4_model.mid
+    assert load_formulation("qp_qpsolvers_daqp").posture == "mid_range"
+    assert load_formulation("qp_qpsolvers_daqp_q0").posture == "q0"
+    with pytest.raises(FormulationError, match="posture"):
+        parse_formulation({"name": "x", "formulation": "qp", "objective": {"posture": "zero"}})

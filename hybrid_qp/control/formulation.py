@@ -27,6 +27,9 @@ the file, the field, the value and the range)::
                                      # "gradient" (eq. 13, the paper's) or "margin_rate"
     margin_target = 0.1              # margin_rate: the margin the step restores; [0, 1]
     max_rate = 0.5                   # margin_rate: cap on |X_to| [rad/s or m/s]; (0, 100]
+    posture = "mid_range"            # the posture reference X_act_ref of (17):
+                                     # "mid_range" (default) or "q0" (the robot's q0;
+                                     # hybrid_qp.control.objective)
     [pinv]
     damping = 0.0                    # damped pseudo-inverse A'(AA' + mu^2 I)^-1 [same units
                                      # as A]; [0, 100]
@@ -93,6 +96,7 @@ import numpy as np
 from hybrid_qp.config import Fields, is_path_spec, read_toml, resolve_named_file, resolve_relative
 from hybrid_qp.control.base import formulation_names
 from hybrid_qp.control.null_space import NULL_SPACE_STEPS
+from hybrid_qp.control.objective import POSTURES
 from hybrid_qp.control.rows import (
     MAX_LIMIT_MARGIN,
     MAX_RECOVERY,
@@ -208,6 +212,7 @@ class FormulationConfig:
     null_space_step: str = "gradient"
     margin_target: float = 0.1
     null_space_max_rate: float = 0.5
+    posture: str = "mid_range"
     damping: float = 0.0
     unknown_estimate: str = "previous"
     qp: QPConfig = field(default_factory=QPConfig)
@@ -280,7 +285,8 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     margin_target = o.float("margin_target", 0.1, min=0.0, max=1.0)
     max_rate = o.float("max_rate", 0.5, min=0.0, strict_min=True, max=100.0,
                        unit="rad/s or m/s")
-    o.check_unknown(["k_to", "K_act", "step", "margin_target", "max_rate"])
+    posture = o.str("posture", "mid_range", choices=POSTURES)
+    o.check_unknown(["k_to", "K_act", "step", "margin_target", "max_rate", "posture"])
     p = f.table("pinv", {})
     damping = p.float("damping", 0.0, min=0.0, max=MAX_DAMPING)
     unk = p.str("unknown_estimate", "previous", choices=("previous", "current"))
@@ -331,7 +337,8 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
                              kappa=kappa,
                              null_space_gain=k_ns, k_to=k_to, K_act=K_act,
                              null_space_step=ns_step, margin_target=margin_target,
-                             null_space_max_rate=max_rate, damping=damping,
+                             null_space_max_rate=max_rate, posture=posture,
+                             damping=damping,
                              unknown_estimate=unk, qp=qp, solver=solver,
                              solver_options=dict(options), primal_tol=primal_tol,
                              fallback=fallback, source=str(source))

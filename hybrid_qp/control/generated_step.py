@@ -60,7 +60,7 @@ import numpy as np
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.null_space import NULL_SPACE_STEPS
-from hybrid_qp.control.objective import actuated_joint_indices
+from hybrid_qp.control.objective import actuated_joint_indices, posture_reference
 from hybrid_qp.control.rows import ConstraintRow, RowContext, RowStep, RowSymbols
 from hybrid_qp.engine.compiled import Buffered, cache_dir, compile_function, compiler
 from hybrid_qp.engine.generated import GeneratedEngine
@@ -214,7 +214,7 @@ def build_symbolics(model: KinematicsModel, cfg: FormulationConfig, engine: Gene
     # (17): posture part, then the tip-over part on three or more carrying legs
     act_j = [int(j) for j in actuated_joint_indices(problem)]
     K = ca.DM(cfg.K_matrix(part.n_a))
-    dq = qj[act_j] - ca.DM(model.mid[act_j])
+    dq = qj[act_j] - ca.DM(posture_reference(model, cfg.posture)[act_j])
     grad_posture = 2.0 * (K @ dq)
     f = ca.dot(dq, K @ dq)
     n_a, n_X, n_z = part.n_a, part.n_a + part.n_u, M.shape[1]

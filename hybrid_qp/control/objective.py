@@ -3,10 +3,14 @@
 With fewer than three legs in contact there is no support polygon: the tip-over term (and
 the QP's tip-over rows) are dropped and ``Lambda_to`` / ``margin`` are NaN.
 
-``f(X) = k_to Lambda_to + dX_act' K_act dX_act``, ``dX_act = X_act - X_act_mid``, where
+``f(X) = k_to Lambda_to + dX_act' K_act dX_act``, ``dX_act = X_act - X_act_ref``, where
 ``X_act`` are the actuated joint **positions** (the reading note on eq. 17: the cost is on
-positions; its gradient gives the rate direction) and ``X_act_mid`` their mid-range values
-from the description. ``Lambda_to = 1 - prod(lambda_i)`` over the legs in contact
+positions; its gradient gives the rate direction) and ``X_act_ref`` their posture reference
+(:func:`posture_reference`, the formulation's ``[objective] posture``): the mid-range values
+from the description (``"mid_range"``, the paper's joint-limit term and the default), or
+the robot's ``q0`` (``"q0"``: for a robot whose mid-range is a singular pose, e.g.
+Centauro's knees, limits [-2.41, 2.40] rad, whose mid-range 0 is the straight leg).
+``Lambda_to = 1 - prod(lambda_i)`` over the legs in contact
 (:mod:`hybrid_qp.stability`). The free vector of eq. (13) is ``Gamma = (df/dX_act, 0)`` and,
 since ``f`` is minimised, the null-space step is ``X0 = -k Gamma`` (the printed ``+c`` would
 ascend ``f``; reading note on eq. 12).
@@ -22,7 +26,21 @@ from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.engine import KinematicsEngine, make_engine
 from hybrid_qp.robot.model import KinematicsModel
 
-__all__ = ["ObjectiveValue", "evaluate_objective", "actuated_joint_indices", "z_to_velocity"]
+__all__ = ["POSTURES", "ObjectiveValue", "evaluate_objective", "actuated_joint_indices",
+           "posture_reference", "z_to_velocity"]
+
+POSTURES = ("mid_range", "q0")
+"""The values of ``[objective] posture`` (module docstring)."""
+
+
+def posture_reference(model: KinematicsModel, posture: str) -> np.ndarray:
+    """``X_ref`` (n_joints,) [rad or m] of every joint for ``posture`` (one of
+    :data:`POSTURES`): ``model.mid`` or ``model.q0``."""
+    if posture == "mid_range":
+        return model.mid
+    if posture == "q0":
+        return np.asarray(model.q0, dtype=float)
+    raise ValueError(f"unknown posture {posture!r}; one of {POSTURES}")
 
 
 def actuated_joint_indices(problem: ControlProblem) -> np.ndarray:
@@ -70,13 +88,14 @@ class ObjectiveValue:
 
 
 def evaluate_objective(model: KinematicsModel, problem: ControlProblem, k_to: float,
-                       K_act: np.ndarray, engine: KinematicsEngine | None = None
-                       ) -> ObjectiveValue:
+                       K_act: np.ndarray, engine: KinematicsEngine | None = None,
+                       posture: str = "mid_range") -> ObjectiveValue:
     """Evaluate (17), its gradient w.r.t. X_act and the tip-over rate rows (the tip-over
-    rates from ``engine``, :mod:`hybrid_qp.engine`; Pinocchio when None)."""
+    rates from ``engine``, :mod:`hybrid_qp.engine`; Pinocchio when None; the posture
+    reference of ``posture``, :func:`posture_reference`)."""
     act_j = actuated_joint_indices(problem)
     q_act = problem.qj[act_j]
-    dq = q_act - model.mid[act_j]
+    dq = q_act - posture_reference(model, posture)[act_j]
     grad = 2.0 * (K_act @ dq)
     f = float(dq @ K_act @ dq)
     if len(problem.contact_legs) < 3:  # no support polygon: no tip-over term or rows

@@ -122,7 +122,7 @@ class PinvController:
         sys = problem.system
         part = sys.part
         obj = evaluate_objective(self.model, problem, self.cfg.k_to, self.K(part.n_a),
-                                 self.engine)
+                                 self.engine, self.cfg.posture)
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         A, b = sys.A, sys.B @ Y_cmd
         A_pinv, cond = pinv(A, self.cfg.damping)

@@ -312,7 +312,7 @@ class QPController:
         sys = problem.system
         part = sys.part
         obj = evaluate_objective(model, problem, cfg.k_to, self._pinv.K(part.n_a),
-                                 self._pinv.engine)
+                                 self._pinv.engine, cfg.posture)
         Y_cmd = problem.Y_rate + cfg.kappa * problem.E
         ns = free_vector(cfg, problem, obj, pinv(sys.A)[0])
         X0 = ns.X0
@@ -373,7 +373,7 @@ class QPController:
         sys = problem.system
         part = sys.part
         obj = evaluate_objective(self.model, problem, cfg.k_to, self._pinv.K(part.n_a),
-                                 self._pinv.engine)
+                                 self._pinv.engine, cfg.posture)
         Y_cmd = problem.Y_rate + cfg.kappa * problem.E
         ctx = RowContext(self.model, problem, obj, Y_cmd)
         steps = [row.numeric(ctx) for row in self.rows]
