@@ -22,7 +22,10 @@ value and the range)::
                  order (legs of the robot), lift_margin [-1, 1], max_wait [0, 600] s,
                  wait_boost [0, 2], clearance [0, 1] m (apex above the map under the
                  step, 0.04), foot_speed (0, 10] m/s (peak, 0.3), max_step (0, 5] m
-                 (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08):
+                 (0.2), descent_speed (0, 10] m/s (0.05), max_descent [0, 1] m (0.08),
+                 target = "body" | "com" (what the shift phases move to the support
+                 target; "com": the CoM at q0, for a robot whose CoM is off its body
+                 origin; default "body"):
                  see hybrid_qp/sim/gait.py and hybrid_qp/sim/swing.py
                  (stability-gated lift-off); order defaults to the robot file's
                  gait_order (robot/description.py), else to the wave gait of the
@@ -37,7 +40,8 @@ value and the range)::
     [reference]  k_lat [0, 1e3] 1/m, body_height (0, 10] m (absent: the robot file's
                  body_height, else its nominal height at q0), max_heading_error
                  [0, pi/2] rad (0.1; the wheel heading error fed back,
-                 hybrid_qp.sim.reference)
+                 hybrid_qp.sim.reference), stance_point = "leg_end" | "contact"
+                 (where a stance wheel's rows act while walking: hybrid_qp/sim/stance_point.py)
     [faults]     imu_noise_deg [0, 45] deg, wheel_slip [0, 1) (fraction of rotation lost),
                  wheel_slip_noise [0, 1], seed [0, 2^32 - 1],
                  [faults.stuck_joint] joint = "leg2/knee" (a joint of the robot),
@@ -92,6 +96,7 @@ from hybrid_qp.sim.gait import GaitConfig, SwitchConfig, default_com_shift, wave
 from hybrid_qp.sim.mujoco.options import PlantConfig, plant_from_table
 from hybrid_qp.sim.path import Path as ReferencePath
 from hybrid_qp.sim.path import path_from_config
+from hybrid_qp.sim.stance_point import STANCE_POINTS
 from hybrid_qp.sim.terrain import TerrainMaps, terrain_maps_from_config
 from hybrid_qp.validity import ValidityThresholds
 
@@ -149,6 +154,7 @@ class Scenario:
     k_lat: float = 5.0
     body_height: float | None = None
     max_heading_error: float = 0.1
+    stance_point: str = "leg_end"
     source: str = "<dict>"
     validity: ValidityThresholds = field(default_factory=ValidityThresholds)
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -243,10 +249,12 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
                                        unit="m"),
                       descent_speed=g.float("descent_speed", 0.05, min=0.0, strict_min=True,
                                             max=10.0, unit="m/s"),
-                      max_descent=g.float("max_descent", 0.08, min=0.0, max=1.0, unit="m"))
+                      max_descent=g.float("max_descent", 0.08, min=0.0, max=1.0, unit="m"),
+                      com_offset=_com_offset(desc, g.str("target", "body",
+                                                         choices=GAIT_TARGETS)))
     g.check_unknown(["order", "cycle", "shift_fraction", "com_shift", "swing_height",
                      "lift_margin", "max_wait", "wait_boost", "clearance", "foot_speed",
-                     "max_step", "descent_speed", "max_descent"])
+                     "max_step", "descent_speed", "max_descent", "target"])
     s = f.table("switching", {})
     max_a = math.radians(MAX_SWITCH_ANGLE_DEG) ** 2
     if s.has("a_deg"):
@@ -279,7 +287,8 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     bh = (r.float("body_height", min=0.0, strict_min=True, max=10.0, unit="m")
           if r.has("body_height") else desc.body_height)
     max_heading = r.float("max_heading_error", 0.1, min=0.0, max=math.pi / 2, unit="rad")
-    r.check_unknown(["k_lat", "body_height", "max_heading_error"])
+    stance_point = r.str("stance_point", "leg_end", choices=STANCE_POINTS)
+    r.check_unknown(["k_lat", "body_height", "max_heading_error", "stance_point"])
     faults = _faults(f.table("faults", {}), desc)
     validity = _validity(f.table("validity", {}))
     plant = plant_from_table(f.table("plant", {}))
@@ -294,7 +303,22 @@ def parse_scenario(data: dict[str, Any], source: str | Path = "<dict>") -> Scena
     return Scenario(name=name, robot=robot, duration=duration, dt=dt, path=path, terrain=maps,
                     terrain_spec=dict(tf.data), gait=gait, switching=switching, faults=faults,
                     k_lat=k_lat, body_height=bh, max_heading_error=max_heading,
-                    source=str(source), validity=validity, plant=plant, arm_tasks=arm_tasks)
+                    stance_point=stance_point, source=str(source), validity=validity,
+                    plant=plant, arm_tasks=arm_tasks)
+
+
+GAIT_TARGETS = ("body", "com")
+"""``[gait] target``: what the shift phases put at the support target, the body origin or
+the CoM (:class:`hybrid_qp.sim.gait.GaitConfig` ``com_offset``)."""
+
+
+def _com_offset(desc: RobotDescription, target: str) -> tuple[float, float]:
+    """``(x, y)`` [m] of the CoM in B at q0 for ``target = "com"``, else ``(0, 0)``."""
+    if target == "body":
+        return (0.0, 0.0)
+    m = KinematicsModel(desc)
+    c = m.com(m.q0)
+    return (float(c[0]), float(c[1]))
 
 
 def _nominal_feet(desc: RobotDescription) -> dict[str, np.ndarray]:
