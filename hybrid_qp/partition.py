@@ -605,9 +605,13 @@ def cli_analyze(args: argparse.Namespace) -> int:
     from hybrid_qp.robot.description import load_description
 
     model = KinematicsModel(load_description(args.robot))
-    files = [Path(args.partitions)] if args.partitions else sorted(
-        partitions_path(args.robot).parent.glob(
-            partitions_path(args.robot).stem.split(".")[0] + "*.partitions.toml"))
+    if args.partitions:
+        files = [Path(args.partitions)]
+    else:  # <robot>.partitions.toml and its variants <robot>.<variant>.partitions.toml
+        default = partitions_path(args.robot)
+        stem = default.name[:-len(".partitions.toml")]
+        files = sorted({*default.parent.glob(f"{stem}.partitions.toml"),
+                        *default.parent.glob(f"{stem}.*.partitions.toml")})
     if not files:
         raise PartitionError("no partitions file found", str(partitions_path(args.robot)))
     for path in files:

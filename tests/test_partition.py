@@ -258,3 +258,22 @@ def test_shipped_mobile_manipulator_partitions_rank(mm_model):
     # 4 legs + 1 arm: 30 rows, consistent, the arm's rows exactly determined
     assert (row["rows"], row["rank_A"], row["rank_AB"]) == (30, 30, 30)
     assert row["n_a"] == 12 + 6 and row["nullity"] == 1
+
+
+def test_analyze_reads_the_robots_own_partitions_and_variants_only(tmp_path, capsys):
+    """`hybrid-qp analyze --robot DIR/solo.toml` reads solo.partitions.toml and
+    solo.<variant>.partitions.toml, never a neighbour's (solo12.partitions.toml)."""
+    from hybrid_qp.cli import main
+    from hybrid_qp.robot.description import robot_path
+
+    src = robot_path("solo12")
+    text = (src.with_name("solo12.partitions.toml")).read_text()
+    for name in ("solo", "solo12"):
+        (tmp_path / f"{name}.toml").write_text(src.read_text().replace(
+            'name = "solo12"', f'name = "{name}"'))
+        (tmp_path / f"{name}.partitions.toml").write_text(text)
+    (tmp_path / "solo.stiff.partitions.toml").write_text(text)
+    assert main(["analyze", "--robot", str(tmp_path / "solo.toml")]) == 0
+    heads = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("# ")]
+    assert [h.split()[1] for h in heads] == ["solo.partitions.toml",
+                                             "solo.stiff.partitions.toml"]
