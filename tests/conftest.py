@@ -8,10 +8,18 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from hybrid_qp.robot import KinematicsModel, load_description
 
 RandomQ = Callable[..., np.ndarray]
+
+# With CI set, every property test runs derandomized (a fixed example sequence per test, as
+# the loader fuzz tests already do): a clean-clone CI run is reproducible, and an example that
+# a local, randomized run finds is then fixed or made a precondition, not met by chance on CI.
+if os.environ.get("CI"):
+    settings.register_profile("ci", derandomize=True)
+    settings.load_profile("ci")
 
 
 def pytest_configure(config: pytest.Config) -> None:
