@@ -7,9 +7,11 @@ Definitions (all SI; angles in [rad] unless a key says ``_deg``):
   interval lengths, so the modes add up to ``duration_s = t[-1] - t[0] + dt``.
 * **Path error.** The reference circle (centre ``c``, radius ``r``, direction ``d = +1``
   counter-clockwise) defines one circle per side of the robot, of radius
-  ``r - d * lateral`` with ``lateral = +b/2`` for left legs and ``-b/2`` for right legs
-  (``b`` = ``path.track_width``): counter-clockwise, the left side runs on the inner circle
-  ``r - b/2``. A leg's error at a row where it is in contact is the signed radial distance
+  ``r - d * lateral``, ``lateral`` the leg's own side offset the controller tracks
+  (``run.json["leg_lateral"]``: its nominal leg end's ``y`` in B, + left); a run.json
+  without it (written before it existed) gives ``+b/2`` to left legs and ``-b/2`` to right
+  legs (``b`` = ``path.track_width``): counter-clockwise, the left side runs on the inner
+  circle ``r - b/2``. A leg's error at a row where it is in contact is the signed radial distance
   ``|p_xy - c| - r_leg`` of its world leg-end position; ``max`` is of ``|error|``, ``rms``
   of the error, per leg and over all legs' samples pooled. On a line, polyline or
   figure-eight (:mod:`hybrid_qp.sim.path`) a leg's error is its signed offset to the left
@@ -220,10 +222,9 @@ def leg_circle_radius(run: RunData, leg: str) -> float | None:
     p = _path(run)
     if p is None or p["track_width"] is None:
         return None
-    side = run.leg_side(leg)
-    if side is None:
+    lateral = _side_offset(run, leg, p["track_width"])
+    if lateral is None:
         return None
-    lateral = 0.5 * p["track_width"] * (1.0 if side == "left" else -1.0)
     return float(p["radius"] - p["direction"] * lateral)
 
 
@@ -243,7 +244,12 @@ def _other_path(run: RunData) -> tuple[ReferencePath, float | None] | None:
 
 
 def _side_offset(run: RunData, leg: str, track_width: float | None) -> float | None:
-    """``+b/2`` for a left leg, ``-b/2`` for a right one (None when unknown)."""
+    """The leg's side offset [m, + left]: run.json's ``leg_lateral``, else ``+b/2`` for a
+    left leg and ``-b/2`` for a right one (None when unknown)."""
+    own = run.info.get("leg_lateral")
+    if isinstance(own, dict) and isinstance(own.get(leg), (int, float)) \
+            and not isinstance(own.get(leg), bool) and math.isfinite(own[leg]):
+        return float(own[leg])
     side = run.leg_side(leg)
     if track_width is None or side is None:
         return None

@@ -116,10 +116,13 @@ def test_a_six_legged_robot_written_from_scratch_loads_analyzes_and_walks(tmp_pa
     assert m["time_walking_s"] == pytest.approx(4.0) and m["min_margin"] > 0.1
     swung = {res_leg for res_leg, ph in _swings(res.out_dir)}
     assert len(swung) >= 3                       # legs lifted one at a time, in wave order
-    # the metric measures every leg against the mean track width (run.json's one
-    # track_width): the corner feet of this robot sit 4 cm nearer the centre line than the
-    # middle ones, so their "error" is mostly that 2 cm half-difference
-    assert m["path_error_max_m"] < 0.03
+    # each leg is measured against its own side track (run.json's leg_lateral): the corner
+    # feet of this robot sit 4 cm nearer the centre line than the middle ones, which a
+    # mean track width for every leg showed as a 2 cm "error"
+    info = json.loads((res.out_dir / "run.json").read_text())
+    assert info["leg_lateral"]["fl"] == pytest.approx(info["leg_lateral"]["ml"] - 0.041,
+                                                      abs=1e-3)
+    assert m["path_error_max_m"] < 0.005
 
 
 def _swings(run_dir):

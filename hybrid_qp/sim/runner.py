@@ -263,6 +263,7 @@ class Simulation:
         return dict(scenario=sc.name, scenario_file=sc.source, formulation=self.formulation.name,
                     formulation_file=self.formulation.source, robot=sc.robot, dt=sc.dt,
                     status=status, legs=self.legs, leg_sides=sides,
+                    leg_lateral={leg: float(self.ctx.lateral[leg]) for leg in self.legs},
                     path=dict(sc.path.as_dict(), track_width=self.track_width),
                     gait_order=list(sc.gait.order), gait_cycle=sc.gait.cycle,
                     arms=[li.limb.name for li in self.model.arms],
