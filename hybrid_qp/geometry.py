@@ -1,10 +1,11 @@
-"""Small 3-D vector helpers used on hot paths (numpy's generic ``cross`` costs ~15 us)."""
+"""Small geometry helpers: 3-D vectors on hot paths (numpy's generic ``cross`` costs ~15 us)
+and the 2-D convex hull of support points."""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["cross3", "skew"]
+__all__ = ["convex_hull", "cross3", "skew"]
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -26,3 +27,21 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def skew(v: np.ndarray) -> np.ndarray:
     """The 3x3 matrix ``[v]x`` with ``[v]x w = v x w``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
+    """Convex hull, counter-clockwise, of (k, 2) points (monotone chain)."""
+    pts = sorted({(float(x), float(y)) for x, y in points})
+    if len(pts) <= 2:
+        return pts
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    return half(pts)[:-1] + half(pts[::-1])[:-1]

@@ -256,6 +256,21 @@ def _side_offset(run: RunData, leg: str, track_width: float | None) -> float | N
     return 0.5 * track_width * (1.0 if side == "left" else -1.0)
 
 
+def _error_stats(err: np.ndarray) -> dict[str, float]:
+    """``max`` of ``|err|``, ``rms`` and ``mean`` of signed path errors [m]."""
+    return {"max_m": float(np.max(np.abs(err))), "rms_m": float(np.sqrt(np.mean(err**2))),
+            "mean_m": float(np.mean(err))}
+
+
+def _pooled_errors(per_leg: dict[str, dict[str, Any]], pooled: list[np.ndarray]
+                   ) -> dict[str, Any]:
+    """:func:`path_errors`' result: ``max``/``rms`` over every leg's samples pooled."""
+    if not pooled:
+        return {"max_m": None, "rms_m": None, "per_leg": per_leg}
+    st = _error_stats(np.concatenate(pooled))
+    return {"max_m": st["max_m"], "rms_m": st["rms_m"], "per_leg": per_leg}
+
+
 def _track_errors(run: RunData, path: ReferencePath, track_width: float | None
                   ) -> dict[str, Any]:
     """:func:`path_errors` of a line, polyline or figure-eight: each leg's signed offset
@@ -271,15 +286,10 @@ def _track_errors(run: RunData, path: ReferencePath, track_width: float | None
                                  "max_m": None, "rms_m": None, "mean_m": None}
         if lat is not None and mask.any():
             err = path.lateral_errors(run.end[mask, i, :2], lat, float(run.t[mask][0]))
-            entry.update(max_m=float(np.max(np.abs(err))), rms_m=float(np.sqrt(np.mean(err**2))),
-                         mean_m=float(np.mean(err)))
+            entry.update(_error_stats(err))
             pooled.append(err)
         per_leg[leg] = entry
-    if pooled:
-        allerr = np.concatenate(pooled)
-        return {"max_m": float(np.max(np.abs(allerr))),
-                "rms_m": float(np.sqrt(np.mean(allerr**2))), "per_leg": per_leg}
-    return {"max_m": None, "rms_m": None, "per_leg": per_leg}
+    return _pooled_errors(per_leg, pooled)
 
 
 def path_errors(run: RunData) -> dict[str, Any]:
@@ -305,15 +315,10 @@ def path_errors(run: RunData) -> dict[str, Any]:
         if p is not None and r_leg is not None and mask.any():
             c = np.asarray(p["center"])
             err = np.hypot(*(run.end[mask, i, :2] - c).T) - r_leg
-            entry.update(max_m=float(np.max(np.abs(err))), rms_m=float(np.sqrt(np.mean(err**2))),
-                         mean_m=float(np.mean(err)))
+            entry.update(_error_stats(err))
             pooled.append(err)
         per_leg[leg] = entry
-    if pooled:
-        allerr = np.concatenate(pooled)
-        return {"max_m": float(np.max(np.abs(allerr))),
-                "rms_m": float(np.sqrt(np.mean(allerr**2))), "per_leg": per_leg}
-    return {"max_m": None, "rms_m": None, "per_leg": per_leg}
+    return _pooled_errors(per_leg, pooled)
 
 
 def _finite(x: np.ndarray) -> np.ndarray:

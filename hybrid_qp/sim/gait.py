@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_qp.geometry import convex_hull
 from hybrid_qp.sim.path import Path
 from hybrid_qp.sim.swing import SwingTrajectory, plan_swing, smooth_step
 from hybrid_qp.sim.terrain import Terrain
@@ -149,25 +150,6 @@ def _depth(poly: np.ndarray, x: np.ndarray) -> float:
     return float(d)
 
 
-def _hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (counter-clockwise, Andrew's monotone chain) of (k, 2) points."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
-    if len(pts) < 3:
-        return np.array(pts)
-
-    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
 def wave_order(feet_xy: dict[str, np.ndarray]) -> tuple[str, ...]:
     """The wave gait order of legs whose nominal feet are at ``feet_xy`` (x, y) in B [m]
     (x forward, y left; in the robot's leg order).
@@ -202,7 +184,7 @@ def default_com_shift(feet_xy: dict[str, np.ndarray], order: tuple[str, ...] | l
         others = [xy[k] for k in order if k != leg]
         if len(others) < 3:
             return 0.0
-        poly = _hull(np.array(others))
+        poly = np.array(convex_hull(np.array(others)))
         if len(poly) < 3:
             continue
         ck = np.mean(others, axis=0)

@@ -45,29 +45,12 @@ from itertools import combinations
 import numpy as np
 import pinocchio as pin
 
+from hybrid_qp.geometry import convex_hull
 from hybrid_qp.sim.plant.closure import Closure, ClosureSolution
 from hybrid_qp.sim.plant.contact import Stance
 
 __all__ = ["candidate_triples", "convex_hull", "select_support", "support_margin",
            "triangle_area"]
-
-
-def convex_hull(points: np.ndarray) -> list[tuple[float, float]]:
-    """Convex hull, counter-clockwise, of (k, 2) points (monotone chain)."""
-    pts = sorted({(float(x), float(y)) for x, y in points})
-    if len(pts) <= 2:
-        return pts
-
-    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        out: list[tuple[float, float]] = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    return half(pts)[:-1] + half(pts[::-1])[:-1]
 
 
 def support_margin(points_xy: np.ndarray, com_xy: np.ndarray) -> float:
