@@ -60,6 +60,9 @@ the file, the field, the value and the range)::
     fallback = "pinv"                # "pinv" or "stop" when the QP fails
     primal_tol = 1e-6                # a solve is "found" when its primal residual is below;
                                      # [1e-14, 0.1]
+    condense = false                 # solve the equality-eliminated QP (w = w_p + Z xi,
+                                     # hybrid_qp.control.condensed); only with
+                                     # engine = "generated" and name = "direct:daqp"
     [solver.options]                 # passed to the backend untouched
 
 The constraint rows can instead be listed, by kind, with their options (then none of the
@@ -220,6 +223,7 @@ class FormulationConfig:
     solver_options: dict[str, Any] = field(default_factory=dict)
     primal_tol: float = 1e-6
     fallback: str = "pinv"
+    condense: bool = False
     source: str = "<dict>"
 
     @property
@@ -323,7 +327,12 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
     fallback = s.str("fallback", "pinv", choices=("pinv", "stop"))
     primal_tol = s.float("primal_tol", 1e-6, min=MIN_PRIMAL_TOL, max=MAX_PRIMAL_TOL)
     options = s.table("options", {}).data
-    s.check_unknown(["name", "fallback", "options", "primal_tol"])
+    condense = s.bool("condense", False)
+    s.check_unknown(["name", "fallback", "options", "primal_tol", "condense"])
+    if condense and (kind != "qp" or engine != "generated" or solver != "direct:daqp"):
+        raise s.fail("condense", "the condensed QP needs formulation = \"qp\", engine = "
+                     f"\"generated\" and solver name \"direct:daqp\" (got {kind!r}, "
+                     f"{engine!r}, {solver!r})", condense)
     if kind == "qp" and check_solver:
         from hybrid_qp.control.solvers import available_solvers
 
@@ -341,7 +350,7 @@ def parse_formulation(data: dict[str, Any], source: str | Path = "<dict>",
                              damping=damping,
                              unknown_estimate=unk, qp=qp, solver=solver,
                              solver_options=dict(options), primal_tol=primal_tol,
-                             fallback=fallback, source=str(source))
+                             fallback=fallback, condense=condense, source=str(source))
 
 
 def _partitions_spec(f: Fields, base_dir: Path | None) -> str:

@@ -331,12 +331,15 @@ class GeneratedStep:
         build: ``(step, symbolics, order) -> (ca.Function, what)``: the formulation's
             function of a symbolic step (first output ``stats``), named by :meth:`tag`; it may
             set ``step.meta`` (what the formulation keeps of the structure).
+        kind: What ``build`` makes (``"qp"``, ``"pinv"``): part of the key of this process's
+            memo of built functions, so that a QP formulation's pinv fallback of the same
+            robot, formulation and phase never receives the QP's function.
     """
 
     def __init__(self, model: KinematicsModel, cfg: FormulationConfig,
                  engine: GeneratedEngine, problem: ControlProblem,
                  build: Callable[[GeneratedStep, StepSymbolics, tuple[int, ...] | None],
-                                 tuple[ca.Function, str]]) -> None:
+                                 tuple[ca.Function, str]], kind: str) -> None:
         self.model, self.cfg, self.engine = model, cfg, engine
         self.legs = tuple(check_contact_legs(model, problem.contact_legs))
         self.problem = problem
@@ -346,7 +349,7 @@ class GeneratedStep:
         # what the expression depends on: the robot, the formulation (every field), the
         # partition's index sets, the carrying legs (and, per function, the order); the
         # compile cache's own key (a hash of the expression) stays the authority on disk
-        self._memo_key = (compile_cache_marker(), repr(model.description), repr(cfg),
+        self._memo_key = (kind, compile_cache_marker(), repr(model.description), repr(cfg),
                           part.mode, part.phase, part.act.tobytes(), part.unk.tobytes(),
                           part.des.tobytes(), part.kno.tobytes(), self.legs)
         self._fns: dict[tuple[int, ...] | None, Buffered] = {}

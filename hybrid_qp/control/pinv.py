@@ -224,7 +224,8 @@ class PinvController:
         g = self._gen.get(gkey)
         if g is None:
             assert isinstance(self.engine, GeneratedEngine)
-            g = GeneratedStep(self.model, self.cfg, self.engine, problem, self._pinv_function)
+            g = GeneratedStep(self.model, self.cfg, self.engine, problem, self._pinv_function,
+                              "pinv")
             self._gen[gkey] = g
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         prev = self._prev_unk.get(key) if self._last_key == key else None

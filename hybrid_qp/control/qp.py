@@ -72,6 +72,7 @@ from hybrid_qp.control.base import (
 from hybrid_qp.control.command import assemble_command
 from hybrid_qp.control.formulation import FormulationConfig
 from hybrid_qp.control.generated_step import (
+    RANK_TOL,
     CommandMap,
     GeneratedStep,
     StepSymbolics,
@@ -94,6 +95,8 @@ from hybrid_qp.control.rows import (
     RowStep,
 )
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
+from hybrid_qp.control.solvers.condensed import CondensedQP, condense_sx
+from hybrid_qp.control.solvers.direct_interface import DirectSolver
 from hybrid_qp.engine.compiled import Buffered
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import HybridQPError
@@ -279,6 +282,12 @@ class QPController:
         # engine = "generated" with rows that all have symbolic parameter paths: the whole
         # step's data from one compiled function (hybrid_qp.control.generated_step)
         self._generate = cfg.engine == "generated" and rows_generate(self.rows)
+        # [solver] condense: the compiled step also returns the equality-eliminated QP,
+        # solved by the direct daqp adapter (hybrid_qp.control.solvers.condensed)
+        self._condense = self._generate and cfg.condense
+        if cfg.condense and not isinstance(self.solver, DirectSolver):
+            raise HybridQPError(f"solver.condense = true needs the direct daqp adapter, "
+                                f"not {cfg.solver!r}")
         self._gen: dict[tuple[object, ...], GeneratedStep] = {}
 
     def reset(self) -> None:
@@ -330,10 +339,15 @@ class QPController:
         return (BuiltQP(prob, n_X, st.n_s, row_names, bound_names, time.perf_counter() - t0,
                         ns), Y_cmd, obj)
 
-    def _solve(self, prob: QPProblem, warm: np.ndarray | None) -> QPSolution:
-        """The backend's solve, or the injected fault the hook asks for."""
+    def _solve(self, prob: QPProblem, warm: np.ndarray | None,
+               condensed: CondensedQP | None = None) -> QPSolution:
+        """The backend's solve (through ``condensed``, the step's condensed QP, when given),
+        or the injected fault the hook asks for."""
         kind = self.fault() if self.fault is not None else None
         if kind is None:
+            if condensed is not None:
+                assert isinstance(self.solver, DirectSolver)
+                return self.solver.solve_condensed(prob, condensed, warm)
             return self.solver.solve(prob, warm_start=warm)
         return injected_solution(kind, prob.P.shape[0], self.solver.name)
 
@@ -362,7 +376,7 @@ class QPController:
             assert isinstance(engine, GeneratedEngine)
             g = GeneratedStep(self.model, self.cfg, engine, problem,
                               lambda step, sym, order: self._qp_function(problem, step, sym,
-                                                                         order))
+                                                                         order), "qp")
             self._gen[key] = g
         return g
 
@@ -384,9 +398,13 @@ class QPController:
         # the active-bound test's thresholds of the named bounds, computed in the function
         idx = [int(i) for i in g.meta.bound_idx]
         bands = active_bands(lb[idx], ub[idx], ca)
-        fn = ca.Function(g.tag("qp", order), [sym.qj, sym.R, sym.Y_cmd, sym.dt],
-                         [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A,
-                                                  sym.T_b, bands)])
+        outs = [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A, sym.T_b,
+                                        bands)]
+        if self._condense:  # the condensed QP and its rank check (after the full QP's data)
+            cond, ratio = condense_sx(H, c, C[:n_eq, :], sym.b, C[n_eq:, :], h, lb, ub)
+            outs += cond + [ratio]
+        fn = ca.Function(g.tag("qpc" if self._condense else "qp", order),
+                         [sym.qj, sym.R, sym.Y_cmd, sym.dt], outs)
         return fn, (f"QP step of {self.model.description.name} {part.mode}/{part.phase} "
                     f"on legs {list(g.legs)}")
 
@@ -403,7 +421,14 @@ class QPController:
         out = g(problem.qj, problem.R_world_B, Y_cmd, g.dt_input(problem.dt))
         if out is None:
             return None
-        stats, H, c, C, h, lb, ub, b, A, T_b, bands = out
+        stats, H, c, C, h, lb, ub, b, A, T_b, bands = out[:11]
+        condensed = None
+        if self._condense:
+            Hr, fr, Art, upper, lower, w_p, Z, ratio = out[11:]
+            r = float(ratio[0, 0])
+            if r * r >= RANK_TOL:  # else the full QP (module hybrid_qp.control.solvers.condensed)
+                condensed = CondensedQP(Hr, fr[:, 0], Art.T, upper[:, 0], lower[:, 0],
+                                        w_p[:, 0], Z, r)
         meta: _RowNames = g.meta
         n_eq = A.shape[0]
         ineq = meta.n_ineq > 0
@@ -415,7 +440,7 @@ class QPController:
         extras = {"objective": st[0], "margin": st[2], "Lambda_to": st[1],
                   "null_space_norm": st[3], "null_space_tip_norm": st[5], "tip_rate": st[4]}
         return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A.copy(), T_b.copy(), extras,
-                           g.command, time.perf_counter() - t0, bands.copy())
+                           g.command, time.perf_counter() - t0, bands.copy(), condensed)
 
     def _step_generated(self, problem: ControlProblem, g: GeneratedStep) -> StepResult | None:
         q = self.generated_qp(problem)
@@ -424,21 +449,23 @@ class QPController:
         command, Y_cmd = q.command, q.Y_cmd
         return self._complete(problem, q.problem, q.n_X, q.names.n_s, q.names, Y_cmd,
                               q.build_time, q.A, q.T_b, lambda X: command(X, Y_cmd), q.extras,
-                              q.bands)
+                              q.bands, q.condensed)
 
     # ------------------------------------------------------------------ solve, command
     def _complete(self, problem: ControlProblem, prob: QPProblem, n_X: int, n_s: int,
                   names: _RowNames, Y_cmd: np.ndarray, build_time: float, A: np.ndarray,
                   T_b: np.ndarray, command, extras: dict[str, float],  # noqa: ANN001
-                  bands: np.ndarray | None = None) -> StepResult:
-        """Solve the built QP and turn its answer (or the fallback's) into the step result."""
+                  bands: np.ndarray | None = None, condensed: CondensedQP | None = None
+                  ) -> StepResult:
+        """Solve the built QP (through ``condensed`` when given) and turn its answer (or the
+        fallback's) into the step result."""
         sys = problem.system
         part = sys.part
         key = (part.mode, part.phase)
         warm = self._warm.get(key)
         if warm is not None and warm.shape[0] != prob.P.shape[0]:
             warm = None
-        sol = self._solve(prob, warm)
+        sol = self._solve(prob, warm, condensed)
         fallback = ""
         x = sol.x
         if sol.found and x is not None and np.all(np.isfinite(x)):
@@ -491,6 +518,8 @@ class GeneratedQP:
         extras: objective, margin, Lambda_to and the null-space step's norms.
         command: ``X, Y_cmd -> (z, qj_dot)``; build_time: [s].
         bands: (k, 2) the active-bound thresholds of the named bounds (``_RowNames.active``).
+        condensed: The step's condensed QP (``[solver] condense``; views of the compiled
+            function's buffers, valid until its next call), or None: solve ``problem``.
     """
 
     problem: QPProblem
@@ -503,6 +532,7 @@ class GeneratedQP:
     command: CommandMap
     build_time: float
     bands: np.ndarray
+    condensed: CondensedQP | None = None
 
 
 def active_bands(lb: Any, ub: Any, m: Any = np) -> Any:

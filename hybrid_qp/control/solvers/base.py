@@ -88,7 +88,12 @@ class QPSolver(abc.ABC):
             x0 = check_vector("warm_start", warm_start, problem.n)
         t0 = time.perf_counter()
         res = self._solve(problem, x0)
-        elapsed = time.perf_counter() - t0
+        return self._finish(problem, res, time.perf_counter() - t0)
+
+    def _finish(self, problem: QPProblem, res: BackendResult, elapsed: float) -> QPSolution:
+        """The solution of ``problem`` from the backend's result ``res`` (``elapsed`` [s] in
+        the backend call): ``found`` when the backend succeeded and the primal residual of
+        ``res.x`` on ``problem`` is within ``primal_tol``."""
         n = problem.n
         x = None if res.x is None else np.asarray(res.x, dtype=float).reshape(-1)
         if x is None or x.shape != (n,):

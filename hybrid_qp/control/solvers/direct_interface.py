@@ -16,11 +16,18 @@ Backends (:data:`DIRECT_BACKENDS`):
   ``primal_start``; the exit flag named as in
   :data:`hybrid_qp.control.solvers.backends.daqp.EXIT_FLAGS`; options are DAQP settings
   (keywords of ``daqp.solve``), unknown names rejected when the solver is created.
+
+  :meth:`DirectSolver.solve_condensed` solves a step's condensed QP instead
+  (:mod:`hybrid_qp.control.solvers.condensed`: no equality rows, the bounds and rows of the
+  full QP as double-sided general rows), warm-started at ``Z' (w0 - w_p)``, and reports the
+  solution ``w = w_p + Z xi`` of the full QP, its ``found`` judged on the full QP as any
+  solve's (its duals are not mapped back: ``duals`` is None).
 """
 
 from __future__ import annotations
 
 import inspect
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -29,8 +36,9 @@ import scipy.sparse as spa
 
 from hybrid_qp.control.solvers.backends.daqp import EXIT_FLAGS
 from hybrid_qp.control.solvers.base import DEFAULT_PRIMAL_TOL, QPSolver
+from hybrid_qp.control.solvers.condensed import CondensedQP
 from hybrid_qp.control.solvers.problem import QPProblem
-from hybrid_qp.control.solvers.result import BackendResult, QPDuals
+from hybrid_qp.control.solvers.result import BackendResult, QPDuals, QPSolution
 from hybrid_qp.control.solvers.spec import BackendSpec
 from hybrid_qp.exceptions import SolverError
 
@@ -83,6 +91,7 @@ class DirectSolver(QPSolver):
         self._solve_fn = daqp.solve
         self._kwargs = {**dict(spec.default_options), **self.options}
         self._shape: tuple[int, int, int] | None = None
+        self._sense_c = np.zeros(0, dtype=np.intc)  # the condensed QP's: all inequalities
 
     @staticmethod
     def is_available(spec: BackendSpec) -> bool:
@@ -144,3 +153,35 @@ class DirectSolver(QPSolver):
                              duals=duals, extras={
                                  "exit_flag": int(flag),
                                  "warm_start": "none" if warm_start is None else "passed"})
+
+    def solve_condensed(self, problem: QPProblem, cond: CondensedQP,
+                        warm_start: np.ndarray | None = None) -> QPSolution:
+        """Solve ``problem`` through its condensed QP ``cond`` (module docstring).
+
+        Args:
+            problem: The full QP (trusted: built by the controller), for the residual check.
+            cond: Its condensed QP; warm_start: (n,) full-space initial guess, or None.
+        """
+        t0 = time.perf_counter()
+        r = cond.A.shape[0]
+        if self._sense_c.shape[0] != r:
+            self._sense_c = np.zeros(r, dtype=np.intc)
+        xi0 = None if warm_start is None else cond.reduce(warm_start)
+        try:
+            xi, _, flag, info = self._solve_fn(cond.H, cond.f, cond.A, cond.upper, cond.lower,
+                                               self._sense_c, primal_start=xi0,
+                                               **self._kwargs)
+        except (TypeError, AttributeError) as exc:
+            raise SolverError(self.name, f"backend rejected the call: {exc}") from exc
+        except Exception as exc:  # numerical/problem failure inside the backend
+            res = BackendResult.failure(
+                exc, warm_start="none" if warm_start is None else "passed", condensed=True)
+            return self._finish(problem, res, time.perf_counter() - t0)
+        flag = int(flag)
+        success = flag > 0
+        res = BackendResult(x=cond.expand(np.asarray(xi, dtype=float)) if success else None,
+                            success=success, status=EXIT_FLAGS.get(flag, f"exit flag {flag}"),
+                            iterations=int(info.get("iterations", 0)) if info else None,
+                            extras={"exit_flag": flag, "condensed": True,
+                                    "warm_start": "none" if warm_start is None else "passed"})
+        return self._finish(problem, res, time.perf_counter() - t0)

@@ -1,0 +1,134 @@
+"""The condensed QP: a QP with its equality rows eliminated through a null-space basis.
+
+The full QP (the layout of :class:`~hybrid_qp.control.solvers.problem.QPProblem`)
+
+    min 1/2 w' H w + c' w   s.t.   A_eq w = b,   G w <= h,   lb <= w <= ub      w (n,)
+
+with ``A_eq`` (n_eq, n) of full row rank is the same problem as
+
+    min 1/2 xi' (Z' H Z) xi + (Z' (H w_p + c))' xi
+    s.t. lb - w_p <= Z xi <= ub - w_p,   G Z xi <= h - G w_p                     xi (n - n_eq,)
+
+through ``w = w_p + Z xi``: ``w_p = A_eq# b`` (the minimum-norm solution of the equality rows)
+and ``Z`` (n, n - n_eq) an **orthonormal** basis of ``A_eq``'s null space, so ``Z' H Z`` keeps
+``H``'s conditioning and a warm start ``w0`` maps to ``xi0 = Z' (w0 - w_p)``.
+
+Both come from one Householder QR of ``A_eq'`` = ``Q R`` written in CasADi SX
+(:func:`condense_sx`, so that a compiled control step returns the condensed QP with its data):
+``Q = [Q1 Q2]``, ``Z = Q2``, ``w_p = Q1 R1^-T b`` (forward substitution). The reflections are
+unpivoted; each uses the stable sign ``v = x - alpha e1``, ``alpha = -sign(x_1) |x|``. The
+rank check is the ratio ``min |R_kk| / max |R_kk|`` (:data:`CONDENSE_STATS`), squared to
+compare with the normal-matrix pivot ratio of :data:`hybrid_qp.control.generated_step.RANK_TOL`
+(``R1' R1 = A_eq A_eq'``): below it, the caller solves the full QP instead. (Unpivoted QR's
+diagonal bounds the smallest singular value from above only, as the LDL pivots do.)
+
+Infinite bounds become the finite ``+-``:data:`NO_BOUND` (DAQP's "no bound", 1e30) on the
+general rows, so that ``inf - w_p`` stays a number DAQP ignores.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["CONDENSE_STATS", "NO_BOUND", "CondensedQP", "condense_sx"]
+
+NO_BOUND = 1e30
+"""A bound of this magnitude or more is no bound (DAQP's ``DAQP_INF``)."""
+
+CONDENSE_STATS = ("rdiag_ratio",)
+"""The entries of :func:`condense_sx`'s ``stats`` output."""
+
+
+@dataclass
+class CondensedQP:
+    """One step's condensed QP (module docstring), numeric.
+
+    Attributes:
+        H: (m, m) ``Z' H Z``, m = n - n_eq.
+        f: (m,) ``Z' (H w_p + c)``.
+        A: (r, m) the general rows ``[Z; G Z]``, r = n + n_ineq (C-contiguous).
+        upper, lower: (r,) their bounds ``[ub - w_p; h - G w_p]``, ``[lb - w_p; -NO_BOUND]``,
+            clipped to ``[-NO_BOUND, NO_BOUND]``.
+        w_p: (n,) the particular solution; Z: (n, m) the orthonormal null-space basis.
+        rdiag_ratio: ``min |R_kk| / max |R_kk|`` of the QR of ``A_eq'`` (1 without rows).
+
+    The arrays may be views of a compiled function's buffers: valid until its next call.
+    """
+
+    H: np.ndarray
+    f: np.ndarray
+    A: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    w_p: np.ndarray
+    Z: np.ndarray
+    rdiag_ratio: float
+
+    def expand(self, xi: np.ndarray) -> np.ndarray:
+        """``w = w_p + Z xi`` (n,)."""
+        return self.w_p + self.Z @ xi
+
+    def reduce(self, w: np.ndarray) -> np.ndarray:
+        """``xi = Z' (w - w_p)`` (m,): the coordinates of ``w``'s projection on the set."""
+        return self.Z.T @ (w - self.w_p)
+
+
+def _householder(At: ca.SX) -> tuple[ca.SX, ca.SX, list[ca.SX]]:
+    """``Q`` (n, n), ``R`` (n, k) with ``At = Q R`` and the diagonal ``R_kk`` (module
+    docstring), for ``At`` (n, k), k <= n."""
+    n, k = At.shape
+    Q = ca.SX.eye(n)
+    R = ca.SX(At)
+    diag: list[ca.SX] = []
+    for j in range(k):
+        x = R[j:, j]
+        nx = ca.norm_2(x)
+        alpha = ca.if_else(x[0] >= 0, -nx, nx)
+        v = ca.vertcat(x[0] - alpha, x[1:])
+        vv = ca.dot(v, v)
+        beta = ca.if_else(vv > 0, 2.0 / ca.if_else(vv > 0, vv, 1.0), 0.0)
+        R[j:, :] = R[j:, :] - (beta * v) @ (v.T @ R[j:, :])
+        Q[:, j:] = Q[:, j:] - (Q[:, j:] @ v) @ (beta * v).T
+        diag.append(R[j, j])
+    return Q, R, diag
+
+
+def condense_sx(H: ca.SX, c: ca.SX, A_eq: ca.SX, b: ca.SX, G: ca.SX, h: ca.SX, lb: ca.SX,
+                ub: ca.SX) -> tuple[list[ca.SX], ca.SX]:
+    """The condensed QP of the full QP's SX data (shapes as :class:`CondensedQP`'s sources:
+    H (n, n), c (n,), A_eq (n_eq, n), b (n_eq,), G (n_ineq, n), h (n_ineq,), lb, ub (n,)).
+
+    Returns:
+        ``[H_r, f_r, A_r', upper, lower, w_p, Z]`` (``A_r'`` (m, r): column-major storage of
+        it is ``A_r`` row-major) and ``stats`` (:data:`CONDENSE_STATS`).
+    """
+    n, n_eq = H.shape[0], A_eq.shape[0]
+    if n_eq > n:
+        raise ValueError(f"{n_eq} equality rows on {n} variables cannot be condensed")
+    if n_eq:
+        Q, R, diag = _householder(A_eq.T)
+        Q1, Z = Q[:, :n_eq], Q[:, n_eq:]
+        # R1' y = b by forward substitution (R1 upper triangular)
+        y: list[ca.SX] = []
+        for i in range(n_eq):
+            acc = b[i]
+            for j in range(i):
+                acc = acc - R[j, i] * y[j]
+            y.append(acc / R[i, i])
+        w_p = Q1 @ ca.vertcat(*y)
+        absd = [ca.fabs(d) for d in diag]
+        ratio = ca.mmin(ca.vertcat(*absd)) / ca.mmax(ca.vertcat(*absd))
+    else:
+        Z, w_p, ratio = ca.SX.eye(n), ca.SX.zeros(n), ca.SX(1.0)
+    H_r = Z.T @ H @ Z
+    f_r = Z.T @ (H @ w_p + c)
+    A_r = ca.vertcat(Z, G @ Z) if G.shape[0] else Z
+    upper = ca.vertcat(ub - w_p, h - G @ w_p) if G.shape[0] else ub - w_p
+    lower = (ca.vertcat(lb - w_p, ca.SX.zeros(G.shape[0]) - NO_BOUND) if G.shape[0]
+             else lb - w_p)
+    upper = ca.fmin(ca.fmax(upper, -NO_BOUND), NO_BOUND)
+    lower = ca.fmin(ca.fmax(lower, -NO_BOUND), NO_BOUND)
+    return [ca.densify(x) for x in (H_r, f_r, A_r.T, upper, lower, w_p, Z)], ratio
