@@ -15,7 +15,8 @@ and ``Z`` (n, n - n_eq) an **orthonormal** basis of ``A_eq``'s null space, so ``
 
 Both come from one Householder QR of ``A_eq'`` = ``Q R`` written in CasADi SX
 (:func:`condense_sx`, so that a compiled control step returns the condensed QP with its data):
-``Q = [Q1 Q2]``, ``Z = Q2``, ``w_p = Q1 R1^-T b`` (forward substitution). The reflections are
+``Q = [Q1 Q2]``, ``Z = Q2 = Q [0; I]``, ``w_p = Q1 R1^-T b = Q [R1^-T b; 0]`` (forward
+substitution), ``Q`` applied as its reflections and never formed. The reflections are
 unpivoted; each uses the stable sign ``v = x - alpha e1``, ``alpha = -sign(x_1) |x|``. The
 rank check is the ratio ``min |R_kk| / max |R_kk|`` (:data:`CONDENSE_STATS`), squared to
 compare with the normal-matrix pivot ratio of :data:`hybrid_qp.control.generated_step.RANK_TOL`
@@ -76,24 +77,41 @@ class CondensedQP:
         return self.Z.T @ (w - self.w_p)
 
 
-def _householder(At: ca.SX) -> tuple[ca.SX, ca.SX, list[ca.SX]]:
-    """``Q`` (n, n), ``R`` (n, k) with ``At = Q R`` and the diagonal ``R_kk`` (module
-    docstring), for ``At`` (n, k), k <= n."""
+def _householder(At: ca.SX) -> tuple[list[tuple[ca.SX, ca.SX]], ca.SX]:
+    """The reflections ``(v_j, beta_j)`` (``v_j`` on rows ``j..n-1``) and ``R`` (k, k) upper
+    triangular of ``At = Q [R; 0]``, ``Q = H_0 ... H_{k-1}``, ``H_j = I - beta_j v_j v_j'``
+    (module docstring), for ``At`` (n, k), k <= n. Only the trailing columns are updated
+    (the flops of one QR, ``2 k^2 (n - k/3)``); ``Q`` is never formed."""
     n, k = At.shape
-    Q = ca.SX.eye(n)
-    R = ca.SX(At)
-    diag: list[ca.SX] = []
+    W = ca.SX(At)
+    refl: list[tuple[ca.SX, ca.SX]] = []
+    R = ca.SX.zeros(k, k)
     for j in range(k):
-        x = R[j:, j]
+        x = W[j:, j]
         nx = ca.norm_2(x)
         alpha = ca.if_else(x[0] >= 0, -nx, nx)
         v = ca.vertcat(x[0] - alpha, x[1:])
         vv = ca.dot(v, v)
         beta = ca.if_else(vv > 0, 2.0 / ca.if_else(vv > 0, vv, 1.0), 0.0)
-        R[j:, :] = R[j:, :] - (beta * v) @ (v.T @ R[j:, :])
-        Q[:, j:] = Q[:, j:] - (Q[:, j:] @ v) @ (beta * v).T
-        diag.append(R[j, j])
-    return Q, R, diag
+        R[j, j] = alpha
+        if j + 1 < k:
+            T = W[j:, j + 1:]
+            T = T - (beta * v) @ (v.T @ T)
+            R[j, j + 1:] = T[0, :]
+            W[j:, j + 1:] = T
+        refl.append((v, beta))
+    return refl, R
+
+
+def _apply_q(refl: list[tuple[ca.SX, ca.SX]], n: int, Y: ca.SX, first: int) -> ca.SX:
+    """``Q E`` for ``E`` (n, c): ``first`` zero rows, then ``Y`` (``H_{k-1}`` applied first;
+    each reflection touches only its rows)."""
+    out = ca.vertcat(ca.SX.zeros(first, Y.shape[1]), Y)
+    for j in reversed(range(len(refl))):
+        v, beta = refl[j]
+        B = out[j:, :]
+        out[j:, :] = B - (beta * v) @ (v.T @ B)
+    return out
 
 
 def condense_sx(H: ca.SX, c: ca.SX, A_eq: ca.SX, b: ca.SX, G: ca.SX, h: ca.SX, lb: ca.SX,
@@ -109,18 +127,18 @@ def condense_sx(H: ca.SX, c: ca.SX, A_eq: ca.SX, b: ca.SX, G: ca.SX, h: ca.SX, l
     if n_eq > n:
         raise ValueError(f"{n_eq} equality rows on {n} variables cannot be condensed")
     if n_eq:
-        Q, R, diag = _householder(A_eq.T)
-        Q1, Z = Q[:, :n_eq], Q[:, n_eq:]
-        # R1' y = b by forward substitution (R1 upper triangular)
+        refl, R = _householder(A_eq.T)
+        Z = _apply_q(refl, n, ca.SX.eye(n - n_eq), n_eq)
+        # R' y = b by forward substitution (R upper triangular)
         y: list[ca.SX] = []
         for i in range(n_eq):
             acc = b[i]
             for j in range(i):
                 acc = acc - R[j, i] * y[j]
             y.append(acc / R[i, i])
-        w_p = Q1 @ ca.vertcat(*y)
-        absd = [ca.fabs(d) for d in diag]
-        ratio = ca.mmin(ca.vertcat(*absd)) / ca.mmax(ca.vertcat(*absd))
+        w_p = _apply_q(refl, n, ca.vertcat(*y, ca.SX.zeros(n - n_eq)), 0)
+        absd = ca.fabs(ca.diag(R))
+        ratio = ca.mmin(absd) / ca.mmax(absd)
     else:
         Z, w_p, ratio = ca.SX.eye(n), ca.SX.zeros(n), ca.SX(1.0)
     H_r = Z.T @ H @ Z
