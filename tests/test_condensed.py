@@ -62,6 +62,30 @@ def test_householder_basis_against_numpy(seed):
     assert 0.0 < ratio[0, 0] <= 1.0 and ratio[0, 0] >= s[-1] / s[0] / 10  # a rank measure
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_slack_pairs_basis_against_numpy(seed):
+    """With (s+, s-) pairs (A_eq's s- columns = -its s+ columns) the basis is still an
+    orthonormal basis of the null space and w_p the minimum-norm solution."""
+    rng = np.random.default_rng(seed)
+    n_x, p, ne = 7, 4, 8
+    A_x, B = rng.normal(size=(ne, n_x)), rng.normal(size=(ne, p))
+    A = np.hstack([A_x, -B, B])
+    n = n_x + 2 * p
+    b = rng.normal(size=ne)
+    syms = [ca.SX.sym(f"a{k}", *s) for k, s in enumerate(
+        [(n, n), (n, 1), (ne, n), (ne, 1), (0, n), (0, 1), (n, 1), (n, 1)])]
+    outs, ratio = condense_sx(*syms, pairs=p)
+    fn = ca.Function("cond", syms, outs + [ratio])
+    res = [np.array(v) for v in fn(np.eye(n), np.zeros(n), A, b, np.zeros((0, n)),
+                                   np.zeros(0), -np.ones(n), np.ones(n))]
+    Z, wp = res[6], res[5][:, 0]
+    assert Z.shape == (n, n - ne)
+    assert np.abs(Z.T @ Z - np.eye(n - ne)).max() < 1e-13
+    assert np.abs(A @ Z).max() < 1e-13
+    assert np.abs(wp - np.linalg.pinv(A) @ b).max() < 1e-12
+    assert 0.0 < res[7][0, 0] <= 1.0
+
+
 def test_rank_deficient_rows_report_a_small_ratio():
     rng = np.random.default_rng(3)
     n = 8

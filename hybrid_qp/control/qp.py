@@ -401,7 +401,8 @@ class QPController:
         outs = [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A, sym.T_b,
                                         bands)]
         if self._condense:  # the condensed QP and its rank check (after the full QP's data)
-            cond, ratio = condense_sx(H, c, C[:n_eq, :], sym.b, C[n_eq:, :], h, lb, ub)
+            cond, ratio = condense_sx(H, c, C[:n_eq, :], sym.b, C[n_eq:, :], h, lb, ub,
+                                      st.n_s if st.slack else 0)
             outs += cond + [ratio]
         fn = ca.Function(g.tag("qpc" if self._condense else "qp", order),
                          [sym.qj, sym.R, sym.Y_cmd, sym.dt], outs)

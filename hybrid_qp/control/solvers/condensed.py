@@ -29,6 +29,7 @@ general rows, so that ``inf - w_p`` stays a number DAQP ignores.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -114,33 +115,61 @@ def _apply_q(refl: list[tuple[ca.SX, ca.SX]], n: int, Y: ca.SX, first: int) -> c
     return out
 
 
+def _null_basis(K: ca.SX, b: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``Z`` (n, n - k) orthonormal with ``K Z = 0``, ``u_p = K# b`` (n,) and the rank ratio
+    ``min |R_kk| / max |R_kk|``, for ``K`` (k, n), k <= n (module docstring)."""
+    k, n = K.shape
+    if not k:
+        return ca.SX.eye(n), ca.SX.zeros(n), ca.SX(1.0)
+    refl, R = _householder(K.T)
+    Z = _apply_q(refl, n, ca.SX.eye(n - k), k)
+    y: list[ca.SX] = []  # R' y = b by forward substitution (R upper triangular)
+    for i in range(k):
+        acc = b[i]
+        for j in range(i):
+            acc = acc - R[j, i] * y[j]
+        y.append(acc / R[i, i])
+    u_p = _apply_q(refl, n, ca.vertcat(*y, ca.SX.zeros(n - k)), 0)
+    absd = ca.fabs(ca.diag(R))
+    return Z, u_p, ca.mmin(absd) / ca.mmax(absd)
+
+
 def condense_sx(H: ca.SX, c: ca.SX, A_eq: ca.SX, b: ca.SX, G: ca.SX, h: ca.SX, lb: ca.SX,
-                ub: ca.SX) -> tuple[list[ca.SX], ca.SX]:
+                ub: ca.SX, pairs: int = 0) -> tuple[list[ca.SX], ca.SX]:
     """The condensed QP of the full QP's SX data (shapes as :class:`CondensedQP`'s sources:
     H (n, n), c (n,), A_eq (n_eq, n), b (n_eq,), G (n_ineq, n), h (n_ineq,), lb, ub (n,)).
+
+    ``pairs = p > 0`` says the last ``2 p`` variables are ``(s+, s-)`` with ``A_eq``'s
+    columns of ``s-`` the negated columns of ``s+`` (the QP's slack, :mod:`hybrid_qp.control.qp`):
+    then the ``p`` directions ``(0, e_i, e_i) / sqrt 2`` are in the null space as they are, and
+    the QR is that of the ``(n_eq, n - p)`` matrix ``[A_X, sqrt 2 A_s+]`` in the coordinates
+    ``(X, (s+ - s-) / sqrt 2)`` (the map to ``w``, ``s+ = -s- = s~ / sqrt 2``, is an isometry
+    orthogonal to those directions, so ``Z`` stays orthonormal).
 
     Returns:
         ``[H_r, f_r, A_r', upper, lower, w_p, Z]`` (``A_r'`` (m, r): column-major storage of
         it is ``A_r`` row-major) and ``stats`` (:data:`CONDENSE_STATS`).
     """
     n, n_eq = H.shape[0], A_eq.shape[0]
-    if n_eq > n:
-        raise ValueError(f"{n_eq} equality rows on {n} variables cannot be condensed")
-    if n_eq:
-        refl, R = _householder(A_eq.T)
-        Z = _apply_q(refl, n, ca.SX.eye(n - n_eq), n_eq)
-        # R' y = b by forward substitution (R upper triangular)
-        y: list[ca.SX] = []
-        for i in range(n_eq):
-            acc = b[i]
-            for j in range(i):
-                acc = acc - R[j, i] * y[j]
-            y.append(acc / R[i, i])
-        w_p = _apply_q(refl, n, ca.vertcat(*y, ca.SX.zeros(n - n_eq)), 0)
-        absd = ca.fabs(ca.diag(R))
-        ratio = ca.mmin(absd) / ca.mmax(absd)
+    if n_eq > n - pairs or not 0 <= 2 * pairs <= n:
+        raise ValueError(f"{n_eq} equality rows on {n} variables ({pairs} slack pairs) "
+                         "cannot be condensed")
+    if pairs:
+        n_x = n - 2 * pairs
+        r2 = math.sqrt(2.0)
+        K = ca.horzcat(A_eq[:, :n_x], r2 * A_eq[:, n_x:n_x + pairs])
+        Zu, u_p, ratio = _null_basis(K, b)
+
+        def to_w(U: ca.SX) -> ca.SX:
+            return ca.vertcat(U[:n_x, :], U[n_x:, :] / r2, -U[n_x:, :] / r2)
+
+        common = ca.DM.zeros(n, pairs)
+        for i in range(pairs):
+            common[n_x + i, i] = common[n_x + pairs + i, i] = 1.0 / r2
+        Z = ca.horzcat(to_w(Zu), ca.SX(common))
+        w_p = to_w(u_p)
     else:
-        Z, w_p, ratio = ca.SX.eye(n), ca.SX.zeros(n), ca.SX(1.0)
+        Z, w_p, ratio = _null_basis(A_eq, b)
     H_r = Z.T @ H @ Z
     f_r = Z.T @ (H @ w_p + c)
     A_r = ca.vertcat(Z, G @ Z) if G.shape[0] else Z
