@@ -16,7 +16,9 @@ and ``Z`` (n, n - n_eq) an **orthonormal** basis of ``A_eq``'s null space, so ``
 Both come from one Householder QR of ``A_eq'`` = ``Q R`` written in CasADi SX
 (:func:`condense_sx`, so that a compiled control step returns the condensed QP with its data):
 ``Q = [Q1 Q2]``, ``Z = Q2 = Q [0; I]``, ``w_p = Q1 R1^-T b = Q [R1^-T b; 0]`` (forward
-substitution), ``Q`` applied as its reflections and never formed. The reflections are
+substitution), ``Q`` applied as its reflections and never formed. With the QP's slack pairs
+``(s+, s-)`` the common-mode directions enter ``Z`` as they are and the QR is that of a
+smaller matrix (:func:`condense_sx`'s ``pairs``). The reflections are
 unpivoted; each uses the stable sign ``v = x - alpha e1``, ``alpha = -sign(x_1) |x|``. The
 rank check is the ratio ``min |R_kk| / max |R_kk|`` (:data:`CONDENSE_STATS`), squared to
 compare with the normal-matrix pivot ratio of :data:`hybrid_qp.control.generated_step.RANK_TOL`
