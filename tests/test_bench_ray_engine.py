@@ -25,6 +25,7 @@ from test_bench import (
     FakeRun,
     FakeSummary,
     _alive,
+    _wait_rows,
     calls,
     csv_keys,
     fake_metrics,
@@ -147,17 +148,6 @@ def _start(script: str) -> subprocess.Popen[bytes]:
         p for p in [str(TESTS), str(REPO), os.environ.get("PYTHONPATH", "")] if p))
     return subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, env=env, cwd=str(REPO))
-
-
-def _wait_rows(proc: subprocess.Popen[bytes], results: Path, n: int, timeout: float) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if results.exists() and len(read_results(results)) >= n:
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"bench ended early: {proc.communicate()}")
-        time.sleep(0.05)
-    raise AssertionError(f"no {n} row(s) in {results} after {timeout} s")
 
 
 def _ray_pids_of(pid: int) -> list[int]:

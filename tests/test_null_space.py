@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from bench_scripts import BENCH, bench_module
 from control_problems import random_problem
 
 from hybrid_qp.control import load_formulation, make_controller
@@ -138,24 +139,17 @@ def test_the_qp_logs_the_null_space_step(silo4_model, tip_parts):
 def test_ablation_formulations_are_the_base_files_with_k_to_and_the_gain_varied():
     """benchmarks/ablation/ (make_tip_ablation.py) is up to date, each file loads as its base
     with only name, k_to, null_space and step changed, and bench_tip runs every one."""
-    import sys
-    from pathlib import Path
 
     from hybrid_qp.bench.config import load_bench
 
-    bench_dir = Path(__file__).parent.parent / "benchmarks"
-    sys.path.insert(0, str(bench_dir))
-    try:
-        import make_tip_ablation as mk
-    finally:
-        sys.path.remove(str(bench_dir))
+    mk = bench_module("make_tip_ablation")
     assert mk.main(["--check"]) == 0
     names = []
     for base in mk.BASES:
         ref = load_formulation(base)
         for k_to, k_ns, step in mk.variants():
             name = mk.variant_name(base, k_to, k_ns, step)
-            cfg = load_formulation(bench_dir / "ablation" / f"{name}.toml")
+            cfg = load_formulation(BENCH / "ablation" / f"{name}.toml")
             assert (cfg.name, cfg.k_to, cfg.null_space_gain, cfg.null_space_step) == (
                 name, k_to, k_ns, step)
             same = dataclasses.replace(cfg, name=ref.name, k_to=ref.k_to, source=ref.source,
@@ -165,7 +159,7 @@ def test_ablation_formulations_are_the_base_files_with_k_to_and_the_gain_varied(
             names.append(name)
     assert {0.0, 0.3, 1.0, 3.0, 10.0} <= {v[0] for v in mk.variants()}
     for bench in ("bench_tip.toml", "bench_tip_circle.toml", "bench_tip_seeds.toml"):
-        runs = load_bench(bench_dir / bench).runs()
+        runs = load_bench(BENCH / bench).runs()
         assert sorted({r.formulation for r in runs}) == sorted(names)
 
 

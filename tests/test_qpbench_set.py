@@ -9,29 +9,22 @@ multipliers), independently of qpsolvers' ``Solution`` methods the script certif
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_scripts import BENCH, bench_module
 from control_problems import PHASES, random_problem, silo4_partitions
 
 from hybrid_qp.control import load_formulation, make_controller
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.partition import PartitionedSystem
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 CERT = 1e-9
 
 
 @pytest.fixture(scope="module")
 def qs():
-    sys.path.insert(0, str(BENCH))
-    try:
-        import qpbench_set
-    finally:
-        sys.path.remove(str(BENCH))
-    return qpbench_set
+    return bench_module("qpbench_set")
 
 
 def _kkt(P, q, G, h, A, b, lb, ub, x, y, z, z_box) -> float:
@@ -98,11 +91,7 @@ def test_committed_set_is_certified_named_and_scaled():
     path = BENCH / "qpbench" / "hybrid_qp_set.parquet"
     df = pd.read_parquet(path)
     assert 20 <= len(df) <= 50 and df["name"].is_unique
-    sys.path.insert(0, str(BENCH / "qpbench"))
-    try:
-        from hybrid_qp_set import HybridQpSet
-    finally:
-        sys.path.remove(str(BENCH / "qpbench"))
+    HybridQpSet = bench_module("hybrid_qp_set", BENCH / "qpbench").HybridQpSet
     problems = {p.name: p for p in HybridQpSet()}
     assert set(problems) == set(df["name"])
     assert {"rolling", "walking"} <= set(df["mode"])

@@ -4,25 +4,16 @@ PlaCo share, and the skip without a venv."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
+from bench_scripts import bench_module
 from control_problems import random_problem, silo4_partitions
-
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 @pytest.fixture(scope="module")
 def st():
-    sys.path.insert(0, str(BENCH))
-    try:
-        import step_time
-    finally:
-        sys.path.remove(str(BENCH))
-    return step_time
+    return bench_module("step_time")
 
 
 def _recorded(model, phases, seed=3):

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from bench_scripts import bench_module
 
 from hybrid_qp.cli import main
 from hybrid_qp.exceptions import DescriptionError
@@ -300,12 +300,7 @@ def test_real_robot_round_trip_and_shipped_file(robot, urdf):
     err = roundtrip_errors(ERD / urdf, res)
     assert max(err.values()) < TOL, err
     # the shipped description is what benchmarks/import_robots.py writes today
-    bench_dir = Path(__file__).parent.parent / "benchmarks"
-    sys.path.insert(0, str(bench_dir))
-    try:
-        import import_robots
-    finally:
-        sys.path.remove(str(bench_dir))
+    import_robots = bench_module("import_robots")
     assert (SHIPPED / f"{robot}.toml").read_text() == import_robots.generated_text(robot, ERD)
 
 
