@@ -58,7 +58,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -97,6 +97,7 @@ from hybrid_qp.control.rows import (
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
 from hybrid_qp.control.solvers.condensed import CondensedQP, condense_sx
 from hybrid_qp.control.solvers.direct_interface import DirectSolver
+from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP
 from hybrid_qp.engine.compiled import Buffered
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import HybridQPError
@@ -265,6 +266,10 @@ def injected_solution(kind: str, n: int, solver: str) -> QPSolution:
                       primal_residual=float("nan"))
 
 
+_max = np.maximum.reduce  # NaN-propagating, without ndarray.max's Python-level wrapper
+_count = np.count_nonzero
+
+
 class QPController:
     """The QP formulation. Never raises on a failed solve: the result says what happened."""
 
@@ -289,6 +294,8 @@ class QPController:
             raise HybridQPError(f"solver.condense = true needs the direct daqp adapter, "
                                 f"not {cfg.solver!r}")
         self._gen: dict[tuple[object, ...], GeneratedStep] = {}
+        # id of a compiled function's output list -> (the list, the QP of views of it)
+        self._views: dict[int, tuple[list[np.ndarray], QPProblem]] = {}
 
     def reset(self) -> None:
         self._warm.clear()
@@ -398,8 +405,15 @@ class QPController:
         # the active-bound test's thresholds of the named bounds, computed in the function
         idx = [int(i) for i in g.meta.bound_idx]
         bands = active_bands(lb[idx], ub[idx], ca)
-        outs = [ca.densify(x) for x in (sym.stats, H, c, C, h, lb, ub, sym.b, sym.A, sym.T_b,
-                                        bands)]
+        # the constraints stacked as DAQP takes them (module hybrid_qp.control.solvers.stacked):
+        # C' (its transpose, so that the column-major output is C row-major), and the
+        # bounds of (w, C w) with the equality rows first: views of these are the QP's data
+        m_in = C.shape[0] - n_eq
+        upper = ca.vertcat(ub, sym.b, h)
+        lower = ca.vertcat(lb, ca.DM.ones(n_eq + m_in) * -STACKED_INF)
+        lower_res = ca.vertcat(lb, sym.b, ca.DM.ones(m_in) * -ca.inf)
+        outs = [ca.densify(x) for x in (sym.stats, H, c, C.T, upper, lower, lower_res, sym.A,
+                                        sym.T_b, bands)]
         if self._condense:  # the condensed QP and its rank check (after the full QP's data)
             cond, ratio = condense_sx(H, c, C[:n_eq, :], sym.b, C[n_eq:, :], h, lb, ub,
                                       st.n_s if st.slack else 0)
@@ -409,10 +423,12 @@ class QPController:
         return fn, (f"QP step of {self.model.description.name} {part.mode}/{part.phase} "
                     f"on legs {list(g.legs)}")
 
-    def generated_qp(self, problem: ControlProblem) -> GeneratedQP | None:
+    def generated_qp(self, problem: ControlProblem, copy: bool = True) -> GeneratedQP | None:
         """This step's QP from the compiled step (``engine = "generated"``), or None when
         the step takes the Python path (rows without a symbolic parameter path, a rank
         or support the compiled step hands back: :mod:`~hybrid_qp.control.generated_step`).
+        ``copy = False``: the QP's arrays are views of the compiled function's buffers,
+        valid until its next call (the control step's own use).
         """
         if not self._generate:
             return None
@@ -422,42 +438,51 @@ class QPController:
         out = g(problem.qj, problem.R_world_B, Y_cmd, g.dt_input(problem.dt))
         if out is None:
             return None
-        stats, H, c, C, h, lb, ub, b, A, T_b, bands = out[:11]
+        stats, H, c, CT, upper, lower, lower_res, A, T_b, bands = out[:10]
         condensed = None
         if self._condense:
-            Hr, fr, Art, upper, lower, w_p, Z, ratio = out[11:]
+            Hr, fr, Art, up_c, lo_c, w_p, Z, ratio = out[10:]
             r = float(ratio[0, 0])
             if r * r >= RANK_TOL:  # else the full QP (module hybrid_qp.control.solvers.condensed)
-                condensed = CondensedQP(Hr, fr[:, 0], Art.T, upper[:, 0], lower[:, 0],
+                condensed = CondensedQP(Hr, fr[:, 0], Art.T, up_c[:, 0], lo_c[:, 0],
                                         w_p[:, 0], Z, r)
         meta: _RowNames = g.meta
         n_eq = A.shape[0]
         ineq = meta.n_ineq > 0
-        prob = QPProblem.trusted(P=H.copy(), q=c[:, 0].copy(), A=C[:n_eq].copy(),
-                                 b=b[:, 0].copy(), G=C[n_eq:].copy() if ineq else None,
-                                 h=h[:, 0].copy() if ineq else None, lb=lb[:, 0].copy(),
-                                 ub=ub[:, 0].copy())
-        st = stats[:, 0].tolist()
-        extras = {"objective": st[0], "margin": st[2], "Lambda_to": st[1],
-                  "null_space_norm": st[3], "null_space_tip_norm": st[5], "tip_rate": st[4]}
-        return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A.copy(), T_b.copy(), extras,
-                           g.command, time.perf_counter() - t0, bands.copy(), condensed)
+        if copy:
+            H, c, CT, upper, lower, lower_res, A, T_b, bands = (
+                x.copy(order="F") for x in (H, c, CT, upper, lower, lower_res, A, T_b, bands))
+            prob = StackedQP(H.T, c[:, 0], CT.T, upper[:, 0], lower[:, 0], lower_res[:, 0],
+                             n_eq).problem(ineq)
+        else:  # views of the same buffers every call: the problem made once per function
+            held = self._views.get(id(out))
+            if held is None or held[0] is not out:
+                held = (out, StackedQP(H.T, c[:, 0], CT.T, upper[:, 0], lower[:, 0],
+                                       lower_res[:, 0], n_eq).problem(ineq))
+                self._views[id(out)] = held
+            prob = held[1]
+            prob._cache = {"stacked": prob._cache["stacked"]}  # no other adapter's copies
+        s = stats[:, 0].tolist()
+        extras = {"objective": s[0], "margin": s[2], "Lambda_to": s[1],
+                  "null_space_norm": s[3], "null_space_tip_norm": s[5], "tip_rate": s[4]}
+        return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A, T_b, extras,
+                           g.command, time.perf_counter() - t0, bands, condensed)
 
     def _step_generated(self, problem: ControlProblem, g: GeneratedStep) -> StepResult | None:
-        q = self.generated_qp(problem)
+        q = self.generated_qp(problem, copy=False)
         if q is None:
             return None
         command, Y_cmd = q.command, q.Y_cmd
         return self._complete(problem, q.problem, q.n_X, q.names.n_s, q.names, Y_cmd,
                               q.build_time, q.A, q.T_b, lambda X: command(X, Y_cmd), q.extras,
-                              q.bands, q.condensed)
+                              q.bands, q.condensed, command.body)
 
     # ------------------------------------------------------------------ solve, command
     def _complete(self, problem: ControlProblem, prob: QPProblem, n_X: int, n_s: int,
                   names: _RowNames, Y_cmd: np.ndarray, build_time: float, A: np.ndarray,
                   T_b: np.ndarray, command, extras: dict[str, float],  # noqa: ANN001
-                  bands: np.ndarray | None = None, condensed: CondensedQP | None = None
-                  ) -> StepResult:
+                  bands: np.ndarray | None = None, condensed: CondensedQP | None = None,
+                  body: slice | None = None) -> StepResult:
         """Solve the built QP (through ``condensed`` when given) and turn its answer (or the
         fallback's) into the step result."""
         sys = problem.system
@@ -469,9 +494,9 @@ class QPController:
         sol = self._solve(prob, warm, condensed)
         fallback = ""
         x = sol.x
-        if sol.found and x is not None and np.all(np.isfinite(x)):
+        if sol.found and x is not None and np.isfinite(x).all():
             status = "solved"
-            self._warm[key] = x.copy()
+            self._warm[key] = x  # the solver's own array: a direct daqp solve hot-starts on it
             X = x[:n_X]
         else:
             status = f"failed:{sol.status if sol.found else (sol.status or 'failed')}"
@@ -485,20 +510,19 @@ class QPController:
                 X = np.zeros(n_X)
         slack_max = 0.0
         if not fallback and n_s and x is not None:
-            s_vec = x[n_X:n_X + n_s] - x[n_X + n_s:]
-            slack_max = float(np.max(np.abs(s_vec)))
+            slack_max = float(_max(np.abs(x[n_X:n_X + n_s] - x[n_X + n_s:])))
         active: list[str] = []
         if not fallback:
             active = names.active(X, x, prob, bands)
         z, qj_dot = command(X)
-        body_twist = T_b @ z[sys.z_slices.body]
+        body_twist = T_b @ z[body if body is not None else sys.z_slices.body]
         if fallback == "stop":
             qj_dot[actuated_joint_indices(problem)] = 0.0
             for li in self.model.legs:
                 if li.wheel is not None:
                     qj_dot[li.wheel] = 0.0
             body_twist = np.zeros(6)
-        eq_residual = float(np.max(np.abs(A @ X - prob.b))) if len(X) else 0.0
+        eq_residual = float(_max(np.abs(A @ X - prob.b))) if len(X) else 0.0
         return StepResult(x_act=X[:part.n_a], x_unk=X[part.n_a:], z=z, qj_dot=qj_dot,
                           body_twist=body_twist,
                           status=status, solver=self.cfg.solver, fallback=fallback,
@@ -508,8 +532,7 @@ class QPController:
                                   "solver_status": sol.status, "slack_max": slack_max})
 
 
-@dataclass(frozen=True)
-class GeneratedQP:
+class GeneratedQP(NamedTuple):
     """One step's QP from the compiled step, and what the step result needs of it.
 
     Attributes:
@@ -585,7 +608,6 @@ class _RowNames:
         :data:`ACTIVE_TOL`: ``X >= ub - tol max(1, |ub|)``, finite bounds only), then the
         inequality rows within ``ACTIVE_TOL`` of their bound. ``bands`` (k, 2): those two
         thresholds of the named bounds, already computed (infinite for an infinite bound)."""
-        tol = ACTIVE_TOL
         out: list[str] = []
         if self.bound_idx.size:
             i = self.bound_idx
@@ -593,12 +615,14 @@ class _RowNames:
             if bands is None:
                 bands = active_bands(prob.lb[i], prob.ub[i])
             up = Xi >= bands[:, 0]
-            down = ~up & (Xi <= bands[:, 1])
-            for k in np.flatnonzero(up | down):
-                out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
+            hit = up | (Xi <= bands[:, 1])
+            if _count(hit):
+                for k in hit.nonzero()[0].tolist():
+                    out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
         if prob.G is not None and prob.h is not None and x is not None:
-            viol = prob.G @ x - prob.h
-            out += [self.row_names[k] for k in np.flatnonzero(viol > -tol)]
+            near = prob.G @ x - prob.h > -ACTIVE_TOL
+            if _count(near):
+                out += [self.row_names[k] for k in near.nonzero()[0].tolist()]
         return out
 
 

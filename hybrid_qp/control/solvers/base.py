@@ -63,6 +63,7 @@ class QPSolver(abc.ABC):
             if not isinstance(key, str):
                 raise SolverError(name, f"option names must be strings, got {key!r}")
         self.primal_tol = float(primal_tol)
+        self._found: np.ndarray | None = None  # the last found solution (a warm start)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, options={self.options!r})"
@@ -85,21 +86,33 @@ class QPSolver(abc.ABC):
             raise SolverError(self.name, f"expected a QPProblem, got {type(problem).__name__}")
         x0 = None
         if warm_start is not None:
-            x0 = check_vector("warm_start", warm_start, problem.n)
+            if warm_start is self._found and warm_start.shape == problem.q.shape:
+                x0 = warm_start  # this solver's last found solution: checked already
+            else:
+                x0 = check_vector("warm_start", warm_start, problem.n)
         t0 = time.perf_counter()
         res = self._solve(problem, x0)
         return self._finish(problem, res, time.perf_counter() - t0)
+
+    def _primal_residual(self, problem: QPProblem, x: np.ndarray) -> float:
+        """``problem.primal_residual(x)`` (an adapter may compute it from its own stacked
+        copy of the data: the same maximum)."""
+        return problem.primal_residual(x)
 
     def _finish(self, problem: QPProblem, res: BackendResult, elapsed: float) -> QPSolution:
         """The solution of ``problem`` from the backend's result ``res`` (``elapsed`` [s] in
         the backend call): ``found`` when the backend succeeded and the primal residual of
         ``res.x`` on ``problem`` is within ``primal_tol``."""
         n = problem.n
-        x = None if res.x is None else np.asarray(res.x, dtype=float).reshape(-1)
-        if x is None or x.shape != (n,):
-            x = np.full(n, np.nan)
-        r = problem.primal_residual(x)
+        x = res.x
+        if not (type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (n,)):
+            x = None if x is None else np.asarray(x, dtype=float).reshape(-1)
+            if x is None or x.shape != (n,):
+                x = np.full(n, np.nan)
+        r = self._primal_residual(problem, x)
         found = bool(res.success) and r <= self.primal_tol
+        if found:
+            self._found = x  # finite (its residual is), float64, (n,)
         res.extras.setdefault("backend_success", bool(res.success))
         return QPSolution(x=x, found=found, status=res.status, solver=self.name,
                           iterations=res.iterations, solve_time=elapsed - res.build_time,

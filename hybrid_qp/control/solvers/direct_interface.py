@@ -9,13 +9,29 @@ shape within a mode/phase). The numbers the backend sees are the same as through
 
 Backends (:data:`DIRECT_BACKENDS`):
 
-* ``daqp``: ``daqp.solve(H, f, A, bupper, blower, sense)`` with the variable bounds as
-  DAQP's simple bounds (the first ``n`` entries of ``bupper``/``blower``), then ``G x <= h``
-  (``blower = -1e30``), then ``A x = b`` (``sense = 5``: equality), the layout and values
-  qpsolvers uses (infinite variable bounds passed as they are); the warm start as
-  ``primal_start``; the exit flag named as in
+* ``daqp``: DAQP's ``Model`` on the stacked data of
+  :mod:`hybrid_qp.control.solvers.stacked`: the variable bounds as DAQP's simple bounds
+  (the first ``n`` entries of ``bupper``/``blower``), then ``A x = b`` (``sense = 5``:
+  equality), then ``G x <= h`` (``blower = -1e30``), the values qpsolvers passes (infinite
+  variable bounds as they are); a compiled QP step hands over its data already stacked
+  (no copy), a Python-built problem is copied into buffers kept per shape; the exit flag
+  named as in
   :data:`hybrid_qp.control.solvers.backends.daqp.EXIT_FLAGS`; options are DAQP settings
   (keywords of ``daqp.solve``), unknown names rejected when the solver is created.
+
+  **Hot start.** One ``daqp.Model`` (DAQP's reusable workspace) per problem shape. A solve
+  whose warm start is the solution array this solver last returned for that shape (the
+  same object: what the controller passes back, the previous step's solution of the same
+  mode/phase) updates the model's data (``Model.update``: the new ``H, f, A`` and bounds)
+  and re-solves from the model's final active set. Any other solve (no warm start, another
+  warm start, a new shape, the previous solve failed), and a hot start that does not end
+  optimal, is ``daqp.solve`` from scratch with the warm start as ``primal_start``: a
+  failure's status is always the one a solve from scratch reports (entered from a feasible
+  problem's active set, an infeasible one can end ``EXIT_CYCLE``, and a model set up with a
+  warm start skips DAQP's automatic equality reduction, which decides ``EXIT_INFEASIBLE``);
+  after it succeeds, a workspace is set up at its solution for the next hot start. Both end
+  on an exact KKT solve of their final active set (the same solution to round-off); the hot
+  start skips the active-set search (one iteration on 99 % of short_bump's steps).
 
   :meth:`DirectSolver.solve_condensed` solves a step's condensed QP instead
   (:mod:`hybrid_qp.control.solvers.condensed`: no equality rows, the bounds and rows of the
@@ -29,6 +45,7 @@ from __future__ import annotations
 import inspect
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,6 +57,7 @@ from hybrid_qp.control.solvers.condensed import CondensedQP
 from hybrid_qp.control.solvers.problem import QPProblem
 from hybrid_qp.control.solvers.result import BackendResult, QPDuals, QPSolution
 from hybrid_qp.control.solvers.spec import BackendSpec
+from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP, stacked_of
 from hybrid_qp.exceptions import SolverError
 
 __all__ = ["DIRECT_BACKENDS", "DirectSolver"]
@@ -47,7 +65,6 @@ __all__ = ["DIRECT_BACKENDS", "DirectSolver"]
 DIRECT_BACKENDS = ("daqp",)
 """Backends the direct adapter can call."""
 
-_INF = 1e30  # DAQP's "no bound"
 _EQUALITY = 5  # DAQP's sense flag of an equality row (IMMUTABLE | ACTIVE)
 
 
@@ -58,6 +75,14 @@ def _daqp_option_names() -> frozenset[str]:
 
 
 _RESERVED = frozenset({"H", "f", "A", "bupper", "blower", "sense", "primal_start"})
+
+
+@dataclass
+class _Hot:
+    """A DAQP workspace and the solution it last returned (module docstring: hot start)."""
+
+    model: Any
+    x: np.ndarray
 
 
 class DirectSolver(QPSolver):
@@ -90,7 +115,15 @@ class DirectSolver(QPSolver):
 
         self._solve_fn = daqp.solve
         self._kwargs = {**dict(spec.default_options), **self.options}
-        self._shape: tuple[int, int, int] | None = None
+        self._model_type = daqp.Model
+        settings = frozenset(daqp.Model().settings)
+        # settings go to Model.settings, the rest (break_points, is_avi, dual_start) to setup
+        self._settings = {k: v for k, v in self._kwargs.items() if k in settings}
+        self._setup_kw = {k: v for k, v in self._kwargs.items() if k not in settings}
+        self._hot: dict[tuple[int, int, int], _Hot] = {}
+        self._buf: StackedQP | None = None  # a Python-built problem's stacked copy
+        self._last: tuple[QPProblem, StackedQP] | None = None
+        self._senses: dict[tuple[int, int, int], np.ndarray] = {}
         self._sense_c = np.zeros(0, dtype=np.intc)  # the condensed QP's: all inequalities
 
     @staticmethod
@@ -102,57 +135,110 @@ class DirectSolver(QPSolver):
 
         return True
 
-    def _buffers(self, n: int, m_in: int, m_eq: int) -> None:
-        if self._shape == (n, m_in, m_eq):
-            return
-        m = m_in + m_eq
-        self._A = np.zeros((m, n))
-        self._bu = np.empty(n + m)
-        self._bl = np.empty(n + m)
-        self._sense = np.zeros(n + m, dtype=np.intc)
-        self._sense[n + m_in:] = _EQUALITY
-        self._bl[n:] = -_INF  # as qpsolvers: DAQP reads an equality row's bupper
-        self._shape = (n, m_in, m_eq)
+    def _stack(self, problem: QPProblem) -> StackedQP:
+        """``problem``'s stacked form: the one its maker attached, else its data copied into
+        this solver's buffers (reused while the shape stays; equality rows first)."""
+        st = stacked_of(problem)
+        if st is not None:
+            return st
+        P, G, A = problem.P, problem.G, problem.A
+        P, G, A = (M.toarray() if spa.issparse(M) else M  # DAQP is dense
+                   for M in (P, G, A))
+        n = P.shape[0]
+        m_in = 0 if G is None else G.shape[0]
+        m_eq = 0 if A is None else A.shape[0]
+        buf = self._buf
+        if buf is None or (buf.n, buf.m_eq, buf.C.shape[0] - buf.m_eq) != (n, m_eq, m_in):
+            N = n + m_eq + m_in
+            lower = np.empty(N)
+            lower[n:] = -STACKED_INF
+            lower_res = np.empty(N)
+            lower_res[n + m_eq:] = -np.inf
+            buf = self._buf = StackedQP(np.empty((n, n)), np.empty(n),
+                                        np.zeros((m_eq + m_in, n)), np.empty(N), lower,
+                                        lower_res, m_eq)
+        buf.H[:] = P
+        buf.f[:] = problem.q
+        buf.upper[:n] = problem.ub if problem.ub is not None else np.inf
+        buf.lower[:n] = problem.lb if problem.lb is not None else -np.inf
+        buf.lower_res[:n] = buf.lower[:n]
+        if m_eq:
+            buf.C[:m_eq] = A
+            buf.upper[n:n + m_eq] = problem.b
+            buf.lower_res[n:n + m_eq] = problem.b
+        if m_in:
+            buf.C[m_eq:] = G
+            buf.upper[n + m_eq:] = problem.h
+        self._last = (problem, buf)
+        return buf
+
+    def _sense_of(self, n: int, m_eq: int, m_in: int) -> np.ndarray:
+        """DAQP's constraint senses of a stacked shape (equality rows flagged)."""
+        key = (n, m_eq, m_in)
+        sense = self._senses.get(key)
+        if sense is None:
+            sense = np.zeros(n + m_eq + m_in, dtype=np.intc)
+            sense[n:n + m_eq] = _EQUALITY
+            self._senses[key] = sense
+        return sense
+
+    def _primal_residual(self, problem: QPProblem, x: np.ndarray) -> float:
+        """``problem.primal_residual(x)``, from its stacked form when it has one
+        (:meth:`StackedQP.primal_residual`: the same maximum)."""
+        st = stacked_of(problem)
+        if st is None and self._last is not None and self._last[0] is problem:
+            st = self._last[1]
+        return problem.primal_residual(x) if st is None else st.primal_residual(x)
 
     def _solve(self, problem: QPProblem, warm_start: np.ndarray | None) -> BackendResult:
-        P, G, A = (M.toarray() if spa.issparse(M) else M  # DAQP is dense
-                   for M in (problem.P, problem.G, problem.A))
-        n, m_in, m_eq = problem.n, problem.n_ineq, problem.n_eq
-        self._buffers(n, m_in, m_eq)
-        lb = problem.lb if problem.lb is not None else np.full(n, -np.inf)
-        ub = problem.ub if problem.ub is not None else np.full(n, np.inf)
-        self._bu[:n] = ub
-        self._bl[:n] = lb
-        if m_in:
-            self._A[:m_in] = G
-            self._bu[n:n + m_in] = problem.h
-        if m_eq:
-            self._A[m_in:] = A
-            self._bu[n + m_in:] = problem.b
+        st = self._stack(problem)
+        n, m_eq = st.n, st.m_eq
+        m_in = st.C.shape[0] - m_eq
+        shape = (n, m_in, m_eq)
+        hot = self._hot.pop(shape, None)
+        start = "none" if warm_start is None else "passed"
+        sense = self._sense_of(n, m_eq, m_in)
         try:
-            x, _, flag, info = self._solve_fn(P, problem.q, self._A, self._bu, self._bl,
-                                              self._sense, primal_start=warm_start,
-                                              **self._kwargs)
+            flag, info = -1, None
+            if hot is not None and warm_start is hot.x:
+                start = "hot"
+                flag = hot.model.update(H=st.H, f=st.f, A=st.C, bupper=st.upper,
+                                        blower=st.lower)
+                if flag >= 0:
+                    x, _, flag, info = hot.model.solve()
+            if flag <= 0:  # no hot start, or it failed: daqp.solve from scratch decides
+                if start == "hot":
+                    start = "hot failed: from scratch"
+                x, _, flag, info = self._solve_fn(st.H, st.f, st.C, st.upper, st.lower, sense,
+                                                  primal_start=warm_start, **self._kwargs)
+                hot = None
+                if flag > 0:  # a workspace primed at the solution, for the next hot start
+                    hot = _Hot(self._model_type(), x)
+                    hot.model.settings = self._settings
+                    if hot.model.setup(st.H, st.f, st.C, st.upper, st.lower, sense.copy(),
+                                       primal_start=x, **self._setup_kw)[0] < 0:
+                        hot = None
         except (TypeError, AttributeError) as exc:
             raise SolverError(self.name, f"backend rejected the call: {exc}") from exc
         except Exception as exc:  # numerical/problem failure inside the backend
-            return BackendResult.failure(
-                exc, warm_start="none" if warm_start is None else "passed")
-        status = EXIT_FLAGS.get(int(flag), f"exit flag {int(flag)}")
-        success = int(flag) > 0
+            return BackendResult.failure(exc, warm_start=start)
+        flag = int(flag)
+        status = EXIT_FLAGS.get(flag, f"exit flag {flag}")
+        success = flag > 0 and info is not None
+        if success and hot is not None:
+            hot.x = x  # the next step of this shape starts from it when it passes it back
+            self._hot[shape] = hot
         duals = None
         if success:
             lam = np.asarray(info["lam"], dtype=float)
-            duals = QPDuals(y=lam[n + m_in:] if problem.A is not None else None,
-                            z=lam[n:n + m_in] if problem.G is not None else None,
+            duals = QPDuals(y=lam[n:n + m_eq] if problem.A is not None else None,
+                            z=lam[n + m_eq:] if problem.G is not None else None,
                             z_box=lam[:n] if (problem.lb is not None or problem.ub is not None)
                             else None)
-        return BackendResult(x=np.asarray(x, dtype=float) if success else None,
+        return BackendResult(x=x if success else None,
                              success=success, status=status,
                              iterations=int(info.get("iterations", 0)) if info else None,
-                             duals=duals, extras={
-                                 "exit_flag": int(flag),
-                                 "warm_start": "none" if warm_start is None else "passed"})
+                             duals=duals, extras={"exit_flag": flag, "warm_start": start})
 
     def solve_condensed(self, problem: QPProblem, cond: CondensedQP,
                         warm_start: np.ndarray | None = None) -> QPSolution:
