@@ -55,6 +55,7 @@ fallback (``pinv`` law, or ``stop``: zero actuated rates) is used and named.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -494,7 +495,9 @@ class QPController:
         sol = self._solve(prob, warm, condensed)
         fallback = ""
         x = sol.x
-        if sol.found and x is not None and np.isfinite(x).all():
+        # found => a finite primal residual => a finite x (QPSolver._finish); an injected
+        # "nan" fault is found with a NaN x and a NaN residual
+        if sol.found and x is not None and math.isfinite(sol.primal_residual):
             status = "solved"
             self._warm[key] = x  # the solver's own array: a direct daqp solve hot-starts on it
             X = x[:n_X]
@@ -510,7 +513,7 @@ class QPController:
                 X = np.zeros(n_X)
         slack_max = 0.0
         if not fallback and n_s and x is not None:
-            slack_max = float(_max(np.abs(x[n_X:n_X + n_s] - x[n_X + n_s:])))
+            slack_max = max(map(abs, (x[n_X:n_X + n_s] - x[n_X + n_s:]).tolist()))  # finite x
         active: list[str] = []
         if not fallback:
             active = names.active(X, x, prob, bands)
