@@ -22,6 +22,7 @@ steps posed the same way (stance feet hard, swing foot soft, posture, joint and 
 limits); ``placo`` pins its own Pinocchio, so it runs in a venv of its own
 (``bash benchmarks/placo_venv.sh``; ``--placo-venv`` or ``$HYBRID_QP_PLACO_VENV``) through
 ``benchmarks/placo_harness.py``, and is left out, with a message, when that venv is missing.
+Every entry is timed with one BLAS thread, as the closed loop runs (:mod:`hybrid_qp.blas`).
 
 Usage::
 
@@ -48,6 +49,7 @@ import numpy as np
 import pinocchio as pin
 
 from hybrid_qp.atomic import write_json_atomic, write_text_atomic
+from hybrid_qp.blas import one_blas_thread
 from hybrid_qp.control import load_formulation, make_controller
 from hybrid_qp.control.base import ControlProblem
 from hybrid_qp.control.qp import QPController
@@ -91,6 +93,7 @@ def _stats(x: list[float]) -> dict[str, float]:
     return {"median_us": float(np.median(a) * 1e6), "p99_us": float(np.percentile(a, 99) * 1e6)}
 
 
+@one_blas_thread
 def time_formulation(sim: Simulation, rec: list[dict[str, Any]], name: str,
                      repeats: int = 1) -> dict[str, Any]:
     cfg = load_formulation(name)
@@ -132,6 +135,7 @@ def time_formulation(sim: Simulation, rec: list[dict[str, Any]], name: str,
                 active_fraction=active / n, failures=failed)
 
 
+@one_blas_thread
 def time_pink(sim: Simulation, rec: list[dict[str, Any]]) -> dict[str, Any] | None:
     """pink's solve_ik on the walking steps: stance feet fixed, swing foot target, limits."""
     try:

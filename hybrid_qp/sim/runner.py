@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from hybrid_qp.blas import one_blas_thread
 from hybrid_qp.control import make_controller
 from hybrid_qp.control.base import Controller, ControlProblem, StepResult
 from hybrid_qp.control.formulation import PARTITION_NAMES, FormulationConfig, load_formulation
@@ -304,6 +305,7 @@ class Simulation:
         return result, des, time.perf_counter() - t0
 
     # ------------------------------------------------------------------ loop
+    @one_blas_thread
     def run(self, out_dir: str | Path, *, duration: float | None = None,
             progress: bool = True, force: bool = False) -> RunSummary:
         """Run the loop and write the run directory ``out_dir`` (:mod:`hybrid_qp.rundir`).
