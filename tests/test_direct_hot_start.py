@@ -114,7 +114,8 @@ def test_stacked_views_and_residual_equal_the_problem():
     for bad in (np.nan, np.inf, -np.inf):
         x = np.zeros(p.n)
         x[3] = bad
-        assert st.primal_residual(x) == np.inf == p.primal_residual(x)
+        with np.errstate(invalid="ignore"):  # inf - inf on the way to the inf answer
+            assert st.primal_residual(x) == np.inf == p.primal_residual(x)
 
 
 def test_a_stacked_problem_solves_as_its_copy():

@@ -361,7 +361,7 @@ class QPController:
 
     def step(self, problem: ControlProblem) -> StepResult:
         if self._generate:
-            compiled = self._step_generated(problem, self._generated_step(problem))
+            compiled = self._step_generated(problem)
             if compiled is not None:
                 return compiled
         built, Y_cmd, obj = self.build(problem)
@@ -469,7 +469,7 @@ class QPController:
         return GeneratedQP(prob, A.shape[1], meta, Y_cmd, A, T_b, extras,
                            g.command, time.perf_counter() - t0, bands, condensed)
 
-    def _step_generated(self, problem: ControlProblem, g: GeneratedStep) -> StepResult | None:
+    def _step_generated(self, problem: ControlProblem) -> StepResult | None:
         q = self.generated_qp(problem, copy=False)
         if q is None:
             return None
