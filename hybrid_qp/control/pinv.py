@@ -155,7 +155,7 @@ class PinvController:
             x_unk_now = X[n_a:]
             prev = self._prev_unk.get(key) if self._last_key == key else None
             if self.cfg.unknown_estimate == "previous" and prev is not None \
-                    and prev.shape == x_unk_now.shape and np.all(np.isfinite(prev)):
+                    and prev.shape == x_unk_now.shape:  # _keep stores finite estimates only
                 A1_pinv, _ = pinv(sys.A1, self.cfg.damping)
                 x_act = A1_pinv @ (sys.B @ Y_cmd - sys.A2 @ prev)
             else:
@@ -179,8 +179,9 @@ class PinvController:
     def _keep(self, key: tuple[str, str], part: PhasePartition, Xc: np.ndarray | None,
               Y_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(X, Y_cmd)`` of the command: zero for the ``stop`` fallback (``Xc`` None; the
-        unknown estimate of (19)-(20) is then forgotten), else ``Xc`` with its ``X_unk`` kept
-        for the next step; non-finite commanded rates zeroed."""
+        unknown estimate of (19)-(20) is then forgotten), else ``Xc`` (finite: a non-finite
+        solution is a ``stop``) with its ``X_unk`` kept for the next step; non-finite
+        commanded rates zeroed."""
         if Xc is None:
             Xc = np.zeros(part.n_a + part.n_u)
             Y_cmd = np.zeros_like(Y_cmd)
@@ -230,7 +231,7 @@ class PinvController:
         Y_cmd = problem.Y_rate + self.cfg.kappa * problem.E
         prev = self._prev_unk.get(key) if self._last_key == key else None
         use_prev = (self.cfg.unknown_estimate == "previous" and prev is not None
-                    and prev.shape == (part.n_u,) and bool(np.isfinite(prev).all()))
+                    and prev.shape == (part.n_u,))  # _keep stores finite estimates only
         out = g(problem.qj, problem.R_world_B, Y_cmd, g.dt_input(problem.dt),
                 prev if use_prev else g.zeros_u)
         if out is None:  # before the fault hook: the reference path calls it once
