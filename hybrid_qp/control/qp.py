@@ -98,7 +98,7 @@ from hybrid_qp.control.rows import (
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
 from hybrid_qp.control.solvers.condensed import CondensedQP, condense_sx
 from hybrid_qp.control.solvers.direct_interface import DirectSolver
-from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP
+from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP, stacked_of
 from hybrid_qp.engine.compiled import Buffered
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import HybridQPError
@@ -590,6 +590,13 @@ class _RowNames:
     bound_labels: list[str]
     row_names: list[str]
 
+    def __post_init__(self) -> None:
+        i = self.bound_idx
+        contiguous = i.size and np.array_equal(i, np.arange(i[0], i[0] + i.size))
+        # the named bounds' entries of X: a slice (a view) when they are contiguous
+        self._take: slice | np.ndarray = slice(int(i[0]), int(i[0]) + i.size) \
+            if contiguous else i
+
     @classmethod
     def of(cls, built: BuiltQP) -> _RowNames:
         idx = [i for i, nm in enumerate(built.bound_names) if nm]
@@ -613,7 +620,7 @@ class _RowNames:
         thresholds of the named bounds, already computed (infinite for an infinite bound)."""
         out: list[str] = []
         if self.bound_idx.size:
-            i = self.bound_idx
+            i = self._take
             Xi = X[i]
             if bands is None:
                 bands = active_bands(prob.lb[i], prob.ub[i])
@@ -623,7 +630,9 @@ class _RowNames:
                 for k in hit.nonzero()[0].tolist():
                     out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
         if prob.G is not None and prob.h is not None and x is not None:
-            near = prob.G @ x - prob.h > -ACTIVE_TOL
+            st = stacked_of(prob)  # its residual may have evaluated G x at this x already
+            Gx = st.rows_at(x, prob.G.shape[0]) if st is not None else None
+            near = (prob.G @ x if Gx is None else Gx) - prob.h > -ACTIVE_TOL
             if _count(near):
                 out += [self.row_names[k] for k in near.nonzero()[0].tolist()]
         return out

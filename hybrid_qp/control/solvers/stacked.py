@@ -18,7 +18,7 @@ stacks a Python-built problem into its own buffers in the same layout.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,6 +50,8 @@ class StackedQP:
     lower: np.ndarray
     lower_res: np.ndarray
     m_eq: int
+    #: ``(x, (x, C x))`` of the last :meth:`primal_residual` (:meth:`rows_at`)
+    _at: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
     @property
     def n(self) -> int:
@@ -76,11 +78,21 @@ class StackedQP:
         d = np.empty(N)
         d[:n] = x
         np.matmul(self.C, x, out=d[n:])
+        self._at = (x, d)
         t = np.empty(2 * N)
         np.subtract(d, self.upper, out=t[:N])
         np.subtract(self.lower_res, d, out=t[N:])
         r = float(_max(t))
         return r if 0.0 <= r < np.inf else (0.0 if r < 0.0 else np.inf)
+
+
+    def rows_at(self, x: np.ndarray, m_in: int) -> np.ndarray | None:
+        """``G x`` (m_in,) as :meth:`primal_residual` last evaluated it, when that was at
+        this very array ``x`` (else None: compute it)."""
+        at = self._at
+        if at is None or at[0] is not x:
+            return None
+        return at[1][at[1].shape[0] - m_in:]
 
 
 def stacked_of(problem: QPProblem) -> StackedQP | None:
