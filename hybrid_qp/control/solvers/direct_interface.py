@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -190,46 +190,71 @@ class DirectSolver(QPSolver):
             st = self._last[1]
         return problem.primal_residual(x) if st is None else st.primal_residual(x)
 
-    def _solve(self, problem: QPProblem, warm_start: np.ndarray | None) -> BackendResult:
-        st = self._stack(problem)
-        n, m_eq = st.n, st.m_eq
-        m_in = st.C.shape[0] - m_eq
-        shape = (n, m_in, m_eq)
-        hot = self._hot.pop(shape, None)
+    def _daqp(self, key: tuple[object, ...], data: tuple[np.ndarray, ...],
+              warm_start: np.ndarray | None,
+              primal_start: Callable[[], np.ndarray | None]
+              ) -> tuple[np.ndarray | None, int, dict[str, Any] | None, str, _Hot | None]:
+        """One DAQP solve of ``data = (H, f, A, upper, lower, sense)`` (module docstring:
+        hot start): hot on the workspace kept under ``key`` when ``warm_start`` is the array
+        last returned from it, else (or when that fails) ``daqp.solve`` from
+        ``primal_start()`` (evaluated only then). Returns ``(x, exit flag, info, start,
+        workspace)``; the caller keeps the workspace (:meth:`_keep`) with the array it
+        returns.
+
+        Raises:
+            SolverError: the backend rejected the call (a programming error).
+        """
+        H, f, A, upper, lower, sense = data
+        hot = self._hot.pop(key, None)
         start = "none" if warm_start is None else "passed"
-        sense = self._sense_of(n, m_eq, m_in)
+        x: np.ndarray | None = None
         try:
             flag, info = -1, None
             if hot is not None and warm_start is hot.x:
                 start = "hot"
-                flag = hot.model.update(H=st.H, f=st.f, A=st.C, bupper=st.upper,
-                                        blower=st.lower)
+                flag = hot.model.update(H=H, f=f, A=A, bupper=upper, blower=lower)
                 if flag >= 0:
                     x, _, flag, info = hot.model.solve()
             if flag <= 0:  # no hot start, or it failed: daqp.solve from scratch decides
                 if start == "hot":
                     start = "hot failed: from scratch"
-                x, _, flag, info = self._solve_fn(st.H, st.f, st.C, st.upper, st.lower, sense,
-                                                  primal_start=warm_start, **self._kwargs)
+                x, _, flag, info = self._solve_fn(H, f, A, upper, lower, sense,
+                                                  primal_start=primal_start(), **self._kwargs)
                 hot = None
                 if flag > 0:  # a workspace primed at the solution, for the next hot start
                     hot = _Hot(self._model_type(), x)
                     hot.model.settings = self._settings
-                    if hot.model.setup(st.H, st.f, st.C, st.upper, st.lower, sense.copy(),
-                                       primal_start=x, **self._setup_kw)[0] < 0:
+                    if hot.model.setup(H, f, A, upper, lower, sense.copy(), primal_start=x,
+                                       **self._setup_kw)[0] < 0:
                         hot = None
         except (TypeError, AttributeError) as exc:
             raise SolverError(self.name, f"backend rejected the call: {exc}") from exc
+        return x, int(flag), info, start, hot
+
+    def _keep(self, key: tuple[object, ...], hot: _Hot | None, returned: np.ndarray) -> None:
+        """Keep a successful solve's workspace for the next hot start from ``returned``."""
+        if hot is not None:
+            hot.x = returned
+            self._hot[key] = hot
+
+    def _solve(self, problem: QPProblem, warm_start: np.ndarray | None) -> BackendResult:
+        st = self._stack(problem)
+        n, m_eq = st.n, st.m_eq
+        m_in = st.C.shape[0] - m_eq
+        key = ("full", n, m_in, m_eq)
+        data = (st.H, st.f, st.C, st.upper, st.lower, self._sense_of(n, m_eq, m_in))
+        try:
+            x, flag, info, start, hot = self._daqp(key, data, warm_start, lambda: warm_start)
+        except SolverError:
+            raise
         except Exception as exc:  # numerical/problem failure inside the backend
-            return BackendResult.failure(exc, warm_start=start)
-        flag = int(flag)
+            return BackendResult.failure(exc, warm_start="none" if warm_start is None
+                                         else "passed")
         status = EXIT_FLAGS.get(flag, f"exit flag {flag}")
-        success = flag > 0 and info is not None
-        if success and hot is not None:
-            hot.x = x  # the next step of this shape starts from it when it passes it back
-            self._hot[shape] = hot
+        success = flag > 0 and info is not None and x is not None
         duals = None
         if success:
+            self._keep(key, hot, x)
             lam = np.asarray(info["lam"], dtype=float)
             duals = QPDuals(y=lam[n:n + m_eq] if problem.A is not None else None,
                             z=lam[n + m_eq:] if problem.G is not None else None,
@@ -242,27 +267,37 @@ class DirectSolver(QPSolver):
 
     def solve_condensed(self, problem: QPProblem, cond: CondensedQP,
                         warm_start: np.ndarray | None = None) -> QPSolution:
-        """Solve ``problem`` through its condensed QP ``cond`` (module docstring).
+        """Solve ``problem`` through its condensed QP ``cond`` (module docstring), hot-started
+        as a full solve is (its own workspaces, per condensed shape).
 
         Args:
             problem: The full QP (trusted: built by the controller), for the residual check.
             cond: Its condensed QP; warm_start: (n,) full-space initial guess, or None.
         """
         t0 = time.perf_counter()
-        r = cond.A.shape[0]
+        r, k = cond.A.shape
         if self._sense_c.shape[0] != r:
             self._sense_c = np.zeros(r, dtype=np.intc)
-        xi0 = None if warm_start is None else cond.reduce(warm_start)
+        key = ("condensed", k, r)
         try:
-            xi, _, flag, info = self._solve_fn(cond.H, cond.f, cond.A, cond.upper, cond.lower,
-                                               self._sense_c, primal_start=xi0,
-                                               **self._kwargs)
-        except (TypeError, AttributeError) as exc:
-            raise SolverError(self.name, f"backend rejected the call: {exc}") from exc
+            xi, flag, info, start, hot = self._daqp(
+                key, (cond.H, cond.f, cond.A, cond.upper, cond.lower, self._sense_c),
+                warm_start, lambda: None if warm_start is None else cond.reduce(warm_start))
+        except SolverError:
+            raise
         except Exception as exc:  # numerical/problem failure inside the backend
             res = BackendResult.failure(
                 exc, warm_start="none" if warm_start is None else "passed", condensed=True)
             return self._finish(problem, res, time.perf_counter() - t0)
+        success = flag > 0 and xi is not None
+        x = cond.expand(np.asarray(xi, dtype=float)) if success else None
+        if x is not None:
+            self._keep(key, hot, x)
+        res = BackendResult(x=x, success=success,
+                            status=EXIT_FLAGS.get(flag, f"exit flag {flag}"),
+                            iterations=int(info.get("iterations", 0)) if info else None,
+                            extras={"exit_flag": flag, "condensed": True, "warm_start": start})
+        return self._finish(problem, res, time.perf_counter() - t0)
         flag = int(flag)
         success = flag > 0
         res = BackendResult(x=cond.expand(np.asarray(xi, dtype=float)) if success else None,
