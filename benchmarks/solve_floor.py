@@ -4,9 +4,12 @@ Records the QPs that ``qp_direct_daqp_generated`` builds on the steps of one clo
 (``short_bump``; the compiled step's data, ``QPController.generated_qp``) and times, on the
 same problems in one run:
 
-* ``daqp (direct)``: ``daqp.solve`` as :mod:`hybrid_qp.control.solvers.direct_interface`
-  calls it (equalities as immutable active rows, the variable bounds as simple bounds), the
-  previous solution of the same mode/phase as ``primal_start``;
+* ``daqp (from scratch)``: ``daqp.solve`` as :mod:`hybrid_qp.control.solvers.direct_interface`
+  calls it without a hot start (equalities as immutable active rows, the variable bounds as
+  simple bounds), the previous solution of the same mode/phase as ``primal_start``;
+* ``daqp (hot workspace)``: one ``daqp.Model`` per mode/phase, ``update`` with the step's
+  data and ``solve`` from the previous step's active set, as ``direct:daqp`` solves a step
+  whose warm start is its previous solution;
 * ``daqp (condensed)``: the same QP with its equalities eliminated numerically (``w = w_p +
   Z xi``, ``Z`` an orthonormal null-space basis of the equality rows from a QR outside the
   timing), bounds turned into general rows; the distance of its solution from the direct
@@ -89,6 +92,31 @@ def time_daqp(qps: list[tuple[QPProblem, str]]) -> tuple[list[float], list[np.nd
     return times, xs
 
 
+def time_daqp_hot(qps: list[tuple[QPProblem, str]], ref: list[np.ndarray]
+                  ) -> tuple[list[float], float, float]:
+    """``daqp.Model`` per mode/phase (module docstring): times, the largest distance from
+    the solutions from scratch ``ref``, the mean iteration count."""
+    import daqp
+
+    times, worst, iters, models = [], 0.0, [], {}
+    for (p, key), x_ref in zip(qps, ref):
+        A, bu, bl, sense = _daqp_arrays(p)
+        t0 = time.perf_counter()
+        m = models.get(key)
+        if m is None:
+            m = models[key] = daqp.Model()
+            m.setup(p.P, p.q, A, bu, bl, sense.copy())
+        else:
+            m.update(H=p.P, f=p.q, A=A, bupper=bu, blower=bl)
+        x, _, flag, info = m.solve()
+        times.append(time.perf_counter() - t0)
+        if flag <= 0:
+            raise RuntimeError(f"daqp (hot) exit flag {flag}")
+        worst = max(worst, float(np.max(np.abs(np.asarray(x) - x_ref))))
+        iters.append(info["iterations"])
+    return times, worst, float(np.mean(iters))
+
+
 def time_condensed(qps: list[tuple[QPProblem, str]], ref: list[np.ndarray]
                    ) -> tuple[list[float], float, tuple[int, int]]:
     import daqp
@@ -151,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     qps = record_qps(args.duration)
     t_d, xs = time_daqp(qps)
+    t_h, worst_h, it_h = time_daqp_hot(qps, xs)
     t_c, worst, shape = time_condensed(qps, xs)
     t_p, it_p = time_proxsuite(qps)
     t_d2, _ = time_daqp(qps)  # again, after the others: the machine's drift within the run
@@ -164,13 +193,16 @@ def main(argv: list[str] | None = None) -> int:
         f"{p0.n} variables, {p0.n_eq} equalities, {p0.n_ineq} tip-over rows, bounds); only "
         "the backend call timed, medians in one run.", "",
         "| backend call | median [us] | note |", "|---|---:|---|",
-        f"| daqp (direct), first pass | {med(t_d):.1f} | as `direct:daqp` calls it, warm primal "
-        "start |",
+        f"| daqp (from scratch), first pass | {med(t_d):.1f} | `daqp.solve`, warm primal "
+        "start (as `direct:daqp` without a hot start) |",
+        f"| daqp (hot workspace) | {med(t_h):.1f} | `daqp.Model` per mode/phase, `update` + "
+        f"`solve` (as `direct:daqp`); {it_h:.2f} iterations on average; max distance from "
+        f"the solutions from scratch {worst_h:.1e} |",
         f"| daqp (condensed) | {med(t_c):.1f} | equalities eliminated ({shape[0]} variables, "
         f"{shape[1]} rows); max distance from the direct solution {worst:.1e} |",
         f"| proxsuite dense (warm) | {med(t_p):.1f} | built once per shape, update + warm "
         f"start; {it_p:.1f} iterations on average |",
-        f"| daqp (direct), second pass | {med(t_d2):.1f} | the same calls again, last |"])
+        f"| daqp (from scratch), second pass | {med(t_d2):.1f} | the same calls again, last |"])
     print(md)
     if args.results_md:
         splice(Path(args.results_md), "solve_floor", md)
