@@ -2,8 +2,16 @@
 
 The directory is built in ``<out>.partial/`` and renamed to ``<out>/`` by
 :meth:`RunWriter.close`, so a finished directory is always complete; an interrupted or
-failed run leaves ``<out>.partial/`` with a readable time series (flushed about every
-:data:`FLUSH_PERIOD` seconds) and ``run.json`` with its status. JSON is written atomically.
+failed run leaves ``<out>.partial/`` with a readable time series and ``run.json`` with its
+status. JSON is written atomically.
+
+Rows are kept as lists of values and written in chunks (:data:`CHUNK_ROWS` rows, or what has
+come in :data:`FLUSH_PERIOD` seconds, whichever is first), one printf-style format per row:
+the same bytes as the ``csv`` module writing each value formatted on its own, for a
+fraction of the time. :meth:`RunWriter.close`, :meth:`RunWriter.abort` and the context
+manager's exit write the rows still pending, so an interrupted or failed run keeps every
+row appended before it stopped; a killed process loses at most the last chunk (about
+:data:`FLUSH_PERIOD` seconds).
 
 Output safety (the rules of :mod:`hybrid_qp.output`): ``out`` and ``out.partial``
 may not exist, except as empty directories or as run directories of this program
@@ -17,11 +25,15 @@ from __future__ import annotations
 import csv
 import json
 import math
+import operator
 import os
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 from hybrid_qp.atomic import write_json_atomic
 from hybrid_qp.exceptions import OutputError
@@ -36,9 +48,11 @@ from hybrid_qp.output import (
 from hybrid_qp.rundir.columns import Column, RunHeader, StepRecord
 from hybrid_qp.rundir.files import METRICS_JSON, PARTIAL_SUFFIX, RUN_JSON, TIMESERIES_CSV
 
-__all__ = ["RunWriter", "FLUSH_PERIOD", "RUN_MARKER", "RUN_FORMAT", "is_run_directory"]
+__all__ = ["RunWriter", "CHUNK_ROWS", "FLUSH_PERIOD", "RUN_MARKER", "RUN_FORMAT",
+           "is_run_directory"]
 
-FLUSH_PERIOD = 1.0  # [s] of wall time between flushes of the time series
+FLUSH_PERIOD = 1.0  # [s] of wall time between flushes of the time series (at most, about)
+CHUNK_ROWS = 500  # rows formatted and written at once
 RUN_MARKER = "hybrid_qp_run"  # run.json key that marks a directory as a run of this program
 RUN_FORMAT = 1  # its value: the run-directory format version
 _LEGACY_KEYS = ("scenario", "formulation", "robot", "status")  # run.json before the marker
@@ -59,32 +73,120 @@ def is_run_directory(path: str | Path) -> bool:
     return made_by_us(Path(path), RUN_JSON, _is_run_json)
 
 
-def _cell(c: Column, i: int | None, precise: bool) -> Callable[[StepRecord], str]:
-    """A function that renders column ``c`` (joint/leg index ``i``) of a record as text."""
-    if c.per:
-        if c.index is None:
-            def get(r: StepRecord) -> Any:
-                v = getattr(r, c.field)
-                return math.nan if v is None else v[i]  # None: not measured
-        else:
-            def get(r: StepRecord) -> Any:
-                return getattr(r, c.field)[i][c.index]
-    elif c.index is not None:
-        def get(r: StepRecord) -> Any:
-            return getattr(r, c.field)[c.index]
-    else:
-        def get(r: StepRecord) -> Any:
-            return getattr(r, c.field)
+_PRINTF_SPEC = re.compile(r"[-+ #0]*[0-9]*(\.[0-9]+)?[eEfFgG]")
+
+
+def _quoted(s: str) -> str:
+    """``s`` as the ``csv`` module's default (excel, ``QUOTE_MINIMAL``) dialect writes it."""
+    if '"' in s:
+        return '"' + s.replace('"', '""') + '"'
+    if "," in s or "\r" in s or "\n" in s:
+        return '"' + s + '"'
+    return s
+
+
+def _listed(v: Any, n: int) -> list[Any]:
+    """``v`` (an array or a sequence of at least ``n`` items) as a list of its items."""
+    lst = v.tolist() if isinstance(v, np.ndarray) else list(v)
+    if len(lst) < n:
+        raise IndexError(f"expected {n} values, got {len(lst)}")
+    return lst
+
+
+def _vector_getter(n: int, comps: tuple[int, ...]) -> Callable[[Any], list[Any]]:
+    """A function of a vector field's value that lists its columns' values.
+
+    ``n > 0`` items (joints, legs or arms): ``v[i]`` for ``i < n`` when ``comps`` is empty
+    (``None`` -> NaN: not measured), else ``v[i][c]`` for ``i < n``, ``c`` in ``comps``;
+    ``n == 0``: a plain vector, ``v[c]`` for ``c`` in ``comps``.
+    """
+    if not n:
+        return lambda v: [lst[c] for lst in (_listed(v, 0),) for c in comps]
+    if not comps:
+        nans = [math.nan] * n
+        return lambda v: nans if v is None else _listed(v, n)[:n]
+    return lambda v: [(r.tolist() if isinstance(r, np.ndarray) else r)[c]
+                      for r in _listed(v, n)[:n] for c in comps]
+
+
+class _RowFormat:
+    """How a :class:`StepRecord` becomes a line of ``timeseries.csv``.
+
+    :meth:`values` lists a record's values in a fixed *gather order* (the scalar fields,
+    the text fields, then each vector field's columns); :meth:`lines` puts rows of them in
+    file order and renders them with one printf-style format per row, the same text as the
+    columns' ``format`` specs (``.17g`` when ``precise``), ``str(int(v))`` for ints and
+    bools, and the ``csv`` module's quoting for text.
+    """
+
+    def __init__(self, cols: list[tuple[Column, str, int | None]], precise: bool) -> None:
+        scalars: list[str] = []
+        texts: list[str] = []
+        vectors: dict[str, tuple[int, list[int]]] = {}  # field -> (items, components)
+        for c, _, i in cols:
+            if c.kind == "str":
+                texts.append(c.field)
+            elif not c.per and c.index is None:
+                scalars.append(c.field)
+            else:
+                n, comps = vectors.setdefault(c.field, (0, []))
+                if c.index is not None and c.index not in comps:
+                    comps.append(c.index)
+                vectors[c.field] = (max(n, (i or 0) + 1), comps)
+        where: dict[tuple[str, int, int | None], int] = {}
+        for k, f in enumerate(scalars):
+            where[(f, 0, None)] = k
+        for k, f in enumerate(texts):
+            where[(f, 0, None)] = len(scalars) + k
+        pos = len(scalars) + len(texts)
+        self._vectors = []
+        for f, (n, comps) in vectors.items():
+            per = any(c.per for c, _, _ in cols if c.field == f)
+            for i in range(n):
+                for c in (comps or [None]):
+                    where[(f, i, c)] = pos
+                    pos += 1
+            self._vectors.append(_vector_getter(n if per else 0, tuple(comps)))
+        self._scalars = operator.attrgetter(*scalars) if scalars else (lambda r: ())
+        self._texts = operator.attrgetter(*texts) if texts else (lambda r: ())
+        self._vector_fields = operator.attrgetter(*vectors) if vectors else (lambda r: ())
+        self._n_scalars, self._n_texts, self._n_vectors = len(scalars), len(texts), len(vectors)
+        order = [where[(c.field, i or 0, c.index)] for c, _, i in cols]
+        self._in_file_order = operator.itemgetter(*order) if len(order) > 1 else \
+            (lambda v: (v[order[0]],))
+        self._format = ",".join(_printf(c, precise) for c, _, _ in cols) + "\r\n"
+
+    def values(self, r: StepRecord) -> list[Any]:
+        """The record's values in gather order (text already quoted for the CSV)."""
+        out = _as_list(self._scalars(r), self._n_scalars)
+        out += [_quoted(str(s or "")) for s in _as_list(self._texts(r), self._n_texts)]
+        for get, v in zip(self._vectors, _as_list(self._vector_fields(r), self._n_vectors)):
+            out += get(v)
+        return out
+
+    def lines(self, rows: list[list[Any]]) -> str:
+        """The CSV lines (``\r\n``-terminated, as ``csv.writer``) of rows of :meth:`values`."""
+        fmt, order = self._format, self._in_file_order
+        return "".join([fmt % order(v) for v in rows])
+
+
+def _as_list(values: Any, n: int) -> list[Any]:
+    """An ``attrgetter``'s result as a list (it returns the value itself for one name)."""
+    return [values] if n == 1 else list(values)
+
+
+def _printf(c: Column, precise: bool) -> str:
+    """The printf-style format of column ``c``'s text (``format(float(v), c.fmt)``)."""
     if c.kind == "float":
         spec = ".17g" if precise else c.fmt
-        return lambda r: format(float(get(r)), spec)
-    if c.kind in ("int", "bool"):
-        return lambda r: str(int(get(r)))
-    return lambda r: str(get(r) or "")
+        if not _PRINTF_SPEC.fullmatch(spec):
+            raise ValueError(f"column {c.name}: format {spec!r} has no printf equivalent")
+        return "%" + spec
+    return "%d" if c.kind in ("int", "bool") else "%s"
 
 
 class RunWriter:
-    """Writes one run directory: ``run.json`` as it changes, the time series row by row.
+    """Writes one run directory: ``run.json`` as it changes, the time series in chunks.
 
     Built in ``<out_dir>.partial`` and renamed to ``out_dir`` by :meth:`close`;
     :meth:`abort` leaves the partial directory (with its status) in place. Use as a context
@@ -108,16 +210,16 @@ class RunWriter:
         try:
             self.header = header
             cols = header.expand()
-            self._cells = [_cell(c, i, precise) for c, _, i in cols]
+            self._format = _RowFormat(cols, precise)
             self.write_info(info)
             self._fh: IO[str] | None = open(self.partial_dir / TIMESERIES_CSV, "w",
                                             newline="")
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow([name for _, name, _ in cols])
+            csv.writer(self._fh).writerow([name for _, name, _ in cols])
         except OSError as exc:
             self._lock.release()
             raise OutputError(self.partial_dir, "write the run directory",
                               exc.strerror or str(exc)) from None
+        self._pending: list[list[Any]] = []  # rows appended, not yet written
         self._last_flush = time.perf_counter()
         self.rows = 0
 
@@ -159,19 +261,33 @@ class RunWriter:
         write_json_atomic(self.partial_dir / RUN_JSON, {RUN_MARKER: RUN_FORMAT, **info})
 
     def append(self, record: StepRecord) -> None:
-        """Write one row; the file is flushed about every :data:`FLUSH_PERIOD` seconds."""
+        """Add one row; rows are written (and the file flushed) in chunks of
+        :data:`CHUNK_ROWS`, at least about every :data:`FLUSH_PERIOD` seconds, and by
+        :meth:`close`, :meth:`abort` and the context manager's exit."""
         assert self._fh is not None, "append after close"
-        self._csv.writerow([cell(record) for cell in self._cells])
+        self._pending.append(self._format.values(record))
         self.rows += 1
-        now = time.perf_counter()
-        if now - self._last_flush > FLUSH_PERIOD:
-            self._fh.flush()
-            self._last_flush = now
+        if len(self._pending) >= CHUNK_ROWS or \
+                time.perf_counter() - self._last_flush > FLUSH_PERIOD:
+            self._write_pending()
+
+    def _write_pending(self) -> None:
+        """Write the pending rows and flush the file."""
+        assert self._fh is not None
+        try:
+            self._fh.write(self._format.lines(self._pending))
+        finally:  # a failed write is not retried (the rows would be written twice)
+            self._pending.clear()
+        self._fh.flush()
+        self._last_flush = time.perf_counter()
 
     def _close_csv(self) -> None:
         if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            try:
+                self._write_pending()
+            finally:
+                self._fh.close()
+                self._fh = None
 
     def abort(self, info: dict[str, Any]) -> Path:
         """Close the time series, write ``info`` (``interrupted``, ``failed:...``), keep partial.
