@@ -12,9 +12,10 @@ with ``PYTHONPATH`` at another checkout, times that checkout: before/after compa
   support's margin the gait is given), the leg-end poses, the attitude, the body jump, the
   row and the writer. Median and mean over the steps (the mean carries the writer's chunk
   flushes); the timing wrappers add about 0.2 us per wrapped call to it.
-* ``per call``: the monitoring functions (``tip_over``, ``force_angle``) on the inputs the
-  run gave them, and ``RunWriter.append`` of the run's rows into a fresh run directory
-  (per row: the appends and the closing flush over the number of rows).
+* ``per call``: the monitoring of one support as the loop does it (:func:`monitoring`), and
+  ``tip_over`` and ``force_angle`` on their own, on the supports the run judged; and
+  ``RunWriter.append`` of the run's rows into a fresh run directory (per row: the appends
+  and the closing flush over the number of rows).
 
 Usage::
 
@@ -34,8 +35,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import hybrid_qp
 import hybrid_qp.sim.runner as runner
+from hybrid_qp import stability
 from hybrid_qp.control.formulation import load_formulation
 from hybrid_qp.rundir import RunHeader, RunWriter, StepRecord
 from hybrid_qp.sim.scenario import load_scenario
@@ -114,22 +118,19 @@ def own_work(scenario: str, formulation: str, duration: float, out: Path) -> lis
 
 
 def recorded_inputs(scenario: str, formulation: str, duration: float, out: Path
-                    ) -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]], list[StepRecord],
-                               RunHeader]:
-    """The arguments of the loop's ``tip_over`` and ``force_angle`` calls and its rows."""
-    tips: list[tuple[Any, ...]] = []
-    fas: list[tuple[Any, ...]] = []
+                    ) -> tuple[list[tuple[Any, ...]], list[StepRecord], RunHeader, float]:
+    """``(monitoring inputs (contacts_B, com_B, up_B), rows, header, total mass)`` of one
+    run: the supports the loop judged (``Simulation._contact_points_B``) and its rows."""
+    supports: list[tuple[Any, ...]] = []
     rows: list[StepRecord] = []
     headers: list[RunHeader] = []
-    saved = {name: getattr(runner, name) for name in ("tip_over", "force_angle", "RunWriter")}
+    sim = _simulation(scenario, formulation)
+    points = sim._contact_points_B
 
-    def tip(*args: Any) -> Any:
-        tips.append(args)
-        return saved["tip_over"](*args)
-
-    def fa(*args: Any) -> Any:
-        fas.append(args)
-        return saved["force_angle"](*args)
+    def contact_points_B(state: Any, legs: list[int]) -> Any:
+        P, c = points(state, legs)
+        supports.append((P, c, state.T_world_B.rotation.T @ np.array([0.0, 0.0, 1.0])))
+        return P, c
 
     class Writer(RunWriter):
         def __init__(self, out_dir: Any, header: RunHeader, *args: Any, **kw: Any) -> None:
@@ -140,14 +141,29 @@ def recorded_inputs(scenario: str, formulation: str, duration: float, out: Path
             rows.append(record)
             super().append(record)
 
+    sim._contact_points_B = contact_points_B  # type: ignore[method-assign]
+    saved = runner.RunWriter
     try:
-        runner.tip_over, runner.force_angle = tip, fa  # type: ignore[assignment]
         runner.RunWriter = Writer  # type: ignore[misc]
-        _simulation(scenario, formulation).run(out, duration=duration, progress=False)
+        sim.run(out, duration=duration, progress=False)
     finally:
-        for name, fn in saved.items():
-            setattr(runner, name, fn)
-    return tips, fas, rows, headers[0]
+        runner.RunWriter = saved  # type: ignore[misc]
+    return supports, rows, headers[0], sim.model.total_mass
+
+
+def monitoring(mass: float) -> Callable[..., Any]:
+    """The loop's monitoring of one support: ``support_margins`` where the package has it,
+    else (before it) ``up_in_body``'s check, ``tip_over`` and ``force_angle``."""
+    fast = getattr(stability, "support_margins", None)
+    if fast is not None:
+        return lambda P, c, up: fast(P, c, up, mass)
+
+    def old(P: Any, c: Any, up: Any) -> Any:
+        R = np.eye(3)  # up_in_body's rotation check, on a matrix of the same size
+        stability.up_in_body(R)
+        tip = stability.tip_over(P, c, up)
+        return tip.margin, tip.Lambda_to, stability.force_angle(P, c, up, mass).margin
+    return old
 
 
 def per_call(fn: Callable[..., Any], inputs: list[tuple[Any, ...]], reps: int = 3) -> float:
@@ -186,19 +202,20 @@ def main(argv: list[str] | None = None) -> int:
     us = 1e6
     print(f"package: {Path(hybrid_qp.__file__).parent}")
     with tempfile.TemporaryDirectory(prefix="hybrid_qp_monitor_time_") as d:
-        tips, fas, rows, header = recorded_inputs(args.scenario, args.formulation,
-                                                  args.duration, Path(d) / "rec")
+        supports, rows, header, mass = recorded_inputs(args.scenario, args.formulation,
+                                                       args.duration, Path(d) / "rec")
         for r in range(args.rounds):
             own = own_work(args.scenario, args.formulation, args.duration, Path(d) / f"o{r}")
-            t_tip = per_call(runner.tip_over, tips)
-            t_fa = per_call(runner.force_angle, fas)
+            t_mon = per_call(monitoring(mass), supports)
+            t_tip = per_call(stability.tip_over, supports)
+            t_fa = per_call(lambda P, c, up: stability.force_angle(P, c, up, mass), supports)
             t_row, t_row_all = row_time(rows, header, Path(d) / f"w{r}")
             print(f"round {r}: own work per loop step median {us * statistics.median(own):.1f}"
                   f" us, mean {us * statistics.mean(own):.1f} us ({len(own)} steps); "
-                  f"tip_over {us * t_tip:.1f} us/call ({len(tips)} calls), force_angle "
-                  f"{us * t_fa:.1f} us/call ({len(fas)}), row: append median "
-                  f"{us * t_row:.1f} us, (appends + close) / rows {us * t_row_all:.1f} us "
-                  f"({len(rows)} rows)")
+                  f"monitoring {us * t_mon:.1f} us/step (tip_over {us * t_tip:.1f} us/call, "
+                  f"force_angle {us * t_fa:.1f} us/call; {len(supports)} supports); row: "
+                  f"append median {us * t_row:.1f} us, (appends + close) / rows "
+                  f"{us * t_row_all:.1f} us ({len(rows)} rows)")
     return 0
 
 

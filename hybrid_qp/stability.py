@@ -46,6 +46,7 @@ for the null-space term of eq. (12)/(17).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -64,10 +65,13 @@ __all__ = [
     "StabilityRates",
     "ForceAngle",
     "up_in_body",
+    "checked_up_in_body",
     "paper_gravity",
     "support_order",
     "checked_support_order",
     "tip_over",
+    "tip_margins",
+    "support_margins",
     "tip_over_gradients",
     "support_points",
     "stability_rates",
@@ -151,6 +155,12 @@ def up_in_body(R_world_B: ArrayLike | pin.SE3) -> np.ndarray:
     return R.T @ _E_Z
 
 
+def checked_up_in_body(R_world_B: np.ndarray) -> np.ndarray:
+    """:func:`up_in_body` of a ``(3, 3)`` rotation array the caller vouches for (no check):
+    the closed loop's plant state."""
+    return R_world_B.T @ _E_Z
+
+
 def paper_gravity(roll: float, pitch: float) -> np.ndarray:
     """The paper's printed eq. (15): ``(sin b, -sin a cos b, cos a cos b)`` [a=roll, b=pitch].
 
@@ -197,14 +207,35 @@ def support_order(contacts_B: ArrayLike, up_B: ArrayLike) -> np.ndarray:
 def checked_support_order(P: np.ndarray, u: np.ndarray) -> np.ndarray:
     """:func:`support_order` of already-checked input: ``P`` a finite (m >= 3, 3) float array,
     ``u`` a unit (3,) float vector (the hot path of the generated engine)."""
-    e1 = cross3(u, _E_Z if abs(u[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
-    e1 /= np.linalg.norm(e1)
-    e2 = cross3(u, e1)  # (e1, e2, u) right-handed: atan2 grows counter-clockwise about u
-    d = P - P.mean(axis=0)
-    angle = np.arctan2(d @ e2, d @ e1)
-    order = np.lexsort((np.arange(len(P)), angle))
-    start = int(np.argmin(order))
-    return np.concatenate((order[start:], order[:start])).astype(int)  # np.roll, faster
+    return np.array(_order(P.tolist(), u.tolist()), dtype=int)
+
+
+def _order(P: list[list[float]], u: list[float]) -> list[int]:
+    """:func:`support_order` on lists: ``P`` (m, 3) rows, ``u`` the unit up (3,)."""
+    ux, uy, uz = u
+    # e1 = u x (e_z, or e_x near vertical) normalised, e2 = u x e1 (cross3's arithmetic):
+    # (e1, e2, u) right-handed, so the angle grows counter-clockwise about u
+    if abs(uz) < 0.9:
+        ax, ay, az = uy * 1.0 - uz * 0.0, uz * 0.0 - ux * 1.0, ux * 0.0 - uy * 0.0
+    else:
+        ax, ay, az = uy * 0.0 - uz * 0.0, uz * 1.0 - ux * 0.0, ux * 0.0 - uy * 1.0
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / n, ay / n, az / n
+    bx, by, bz = uy * az - uz * ay, uz * ax - ux * az, ux * ay - uy * ax
+    m = len(P)
+    cx, cy, cz = P[0]
+    for px, py, pz in P[1:]:
+        cx += px
+        cy += py
+        cz += pz
+    cx, cy, cz = cx / m, cy / m, cz / m
+    angle = []
+    for px, py, pz in P:
+        dx, dy, dz = px - cx, py - cy, pz - cz
+        angle.append(math.atan2(dx * bx + dy * by + dz * bz, dx * ax + dy * ay + dz * az))
+    order = sorted(range(m), key=angle.__getitem__)  # stable: ties by index, as lexsort
+    k = order.index(0)  # the cycle starts at the lowest index
+    return order[k:] + order[:k]
 
 
 # ---------------------------------------------------------------------------- eqs. (14), (16)
@@ -235,7 +266,7 @@ class TipOver:
 
 
 def _edge_terms(P: np.ndarray, c: np.ndarray, u: np.ndarray, order: np.ndarray) -> dict:
-    """Per-edge quantities shared by :func:`tip_over` and :func:`tip_over_gradients`."""
+    """Per-edge arrays of :func:`tip_over_gradients` (``lambda_i`` is :func:`_lambdas`')."""
     Q = P[order]
     r = Q - c
     rho = np.linalg.norm(r, axis=1)
@@ -244,7 +275,7 @@ def _edge_terms(P: np.ndarray, c: np.ndarray, u: np.ndarray, order: np.ndarray) 
         raise StabilityError(f"contacts_B[{k}] coincides with com_B {c.tolist()}",
                              f"contacts_B[{k}]", P[k])
     v = r / rho[:, None]
-    v_next = np.roll(v, -1, axis=0)
+    v_next = v[_next(len(order))]
     cr = cross3(v, v_next)
     kappa = np.linalg.norm(cr, axis=1)
     if np.any(kappa < _DEGENERATE):
@@ -254,8 +285,69 @@ def _edge_terms(P: np.ndarray, c: np.ndarray, u: np.ndarray, order: np.ndarray) 
             "CoM lies on the line through its contacts (|v_i x v_i+1| = "
             f"{kappa[i]:.3g})", "com_B", c)
     w = cr / kappa[:, None]
-    lam = w @ u
-    return {"rho": rho, "v": v, "v_next": v_next, "kappa": kappa, "w": w, "lam": lam}
+    return {"rho": rho, "v": v, "v_next": v_next, "kappa": kappa, "w": w}
+
+
+def _next(m: int) -> np.ndarray:
+    """``(1, 2, ..., m - 1, 0)``: edge ``i``'s second contact, as a position in the order."""
+    nxt = np.arange(1, m + 1)
+    nxt[-1] = 0
+    return nxt
+
+
+def _edges(order: list[int]) -> np.ndarray:
+    """``(m, 2)`` contact indices ``(order[i], order[i + 1])`` of each edge (cyclic)."""
+    return np.array([order, order[1:] + order[:1]], dtype=int).T.copy()
+
+
+def _lambdas(P: list[list[float]], c: list[float], u: list[float],
+             order: list[int]) -> list[float]:
+    """Eqs. (14), (16) on lists: ``lambda_i`` of edge ``(order[i], order[i + 1])``.
+
+    ``P`` (m, 3) contact rows, ``c`` the CoM (3,), ``u`` the unit up (3,), all in B.
+
+    Raises:
+        StabilityError: a contact at the CoM, or the CoM on an edge's line.
+    """
+    cx, cy, cz = c
+    V = []
+    rho = []
+    for k in order:
+        px, py, pz = P[k]
+        rx, ry, rz = px - cx, py - cy, pz - cz
+        n = math.sqrt(rx * rx + ry * ry + rz * rz)
+        rho.append(n)
+        V.append((rx / n, ry / n, rz / n) if n >= _DEGENERATE else (math.nan,) * 3)
+    if min(rho) < _DEGENERATE:
+        k = order[rho.index(min(rho))]
+        raise StabilityError(f"contacts_B[{k}] coincides with com_B {list(c)}",
+                             f"contacts_B[{k}]", np.array(P[k]))
+    ux, uy, uz = u
+    m = len(order)
+    lam = []
+    kappa = []
+    for i in range(m):
+        ax, ay, az = V[i]
+        bx, by, bz = V[(i + 1) % m]
+        wx, wy, wz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        n = math.sqrt(wx * wx + wy * wy + wz * wz)
+        kappa.append(n)
+        lam.append((wx / n) * ux + (wy / n) * uy + (wz / n) * uz if n >= _DEGENERATE
+                   else math.nan)
+    if min(kappa) < _DEGENERATE:
+        i = kappa.index(min(kappa))
+        raise StabilityError(
+            f"edge ({order[i]}, {order[(i + 1) % m]}) is degenerate: the CoM lies on the "
+            f"line through its contacts (|v_i x v_i+1| = {kappa[i]:.3g})", "com_B",
+            np.array(c))
+    return lam
+
+
+def _product(values: list[float]) -> float:
+    out = values[0]
+    for v in values[1:]:
+        out *= v
+    return out
 
 
 def tip_over(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike) -> TipOver:
@@ -273,14 +365,60 @@ def tip_over(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike) -> TipOve
         StabilityError: ``m < 3``, non-finite input, a zero ``up_B``, a contact at the CoM,
             or an edge whose line passes through the CoM (``w_i`` undefined).
     """
-    P = _contacts(contacts_B)
-    c = _vector(com_B, "com_B")
-    u, _ = _unit(up_B, "up_B")
-    order = support_order(P, u)
-    lam = _edge_terms(P, c, u, order)["lam"]
-    edges = np.stack([order, np.roll(order, -1)], axis=1)
-    return TipOver(lambdas=lam, order=order, Lambda_to=float(1.0 - np.prod(lam)),
-                   margin=float(np.min(lam)), edge_legs=edges)
+    P = _contacts(contacts_B).tolist()
+    c = _vector(com_B, "com_B").tolist()
+    u = _unit(up_B, "up_B")[0].tolist()
+    order = _order(P, u)
+    lam = _lambdas(P, c, u, order)
+    return TipOver(lambdas=np.array(lam), order=np.array(order, dtype=int),
+                   Lambda_to=1.0 - _product(lam), margin=min(lam), edge_legs=_edges(order))
+
+
+def tip_margins(contacts_B: np.ndarray, com_B: np.ndarray, up_B: np.ndarray
+                ) -> tuple[float, float]:
+    """``(margin, Lambda_to)`` of :func:`tip_over`, with its arithmetic but without its
+    per-edge arrays: the closed loop's monitoring. ``contacts_B`` an (m, 3) array, ``com_B``
+    and ``up_B`` (3,) arrays; bad input raises :func:`tip_over`'s error."""
+    try:
+        P, c, u = contacts_B.tolist(), com_B.tolist(), _unit_list(up_B)
+        lam = _lambdas(P, c, u, _order(P, u))
+        if math.isfinite(sum(lam)):  # else non-finite input: min() would skip a NaN
+            return min(lam), 1.0 - _product(lam)
+    except (StabilityError, ValueError, ZeroDivisionError):
+        pass
+    tip = tip_over(contacts_B, com_B, up_B)  # the checked path names the bad input
+    return tip.margin, tip.Lambda_to
+
+
+def support_margins(contacts_B: np.ndarray, com_B: np.ndarray, up_B: np.ndarray,
+                    mass: float, g: float = 9.81) -> tuple[float, float, float]:
+    """``(margin, Lambda_to, force-angle margin)``: :func:`tip_margins` and the ``margin``
+    of :func:`force_angle` under gravity alone, on one contact order and with those
+    functions' arithmetic. Input as :func:`tip_margins`, ``mass`` [kg] and ``g``
+    [m/s^2] as :func:`force_angle`'s; bad input raises their errors."""
+    try:
+        P, c, u = contacts_B.tolist(), com_B.tolist(), _unit_list(up_B)
+        order = _order(P, u)
+        lam = _lambdas(P, c, u, order)
+        s = -float(mass) * float(g)
+        f = [s * u[0], s * u[1], s * u[2]]
+        f_norm = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        thetas = _thetas(P, c, f, order)
+        if (mass > 0.0 and g >= 0.0 and f_norm >= _DEGENERATE
+                and math.isfinite(sum(lam) + sum(thetas) + f_norm)):
+            return min(lam), 1.0 - _product(lam), min(thetas) * f_norm
+    except (StabilityError, ValueError, ZeroDivisionError):
+        pass
+    # the checked paths name the bad input
+    return (*tip_margins(contacts_B, com_B, up_B),
+            force_angle(contacts_B, com_B, up_B, mass, g).margin)
+
+
+def _unit_list(up: np.ndarray) -> list[float]:
+    """``up / |up|`` as a list (:func:`_unit`'s arithmetic; no check)."""
+    ux, uy, uz = up.tolist()
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    return [ux / n, uy / n, uz / n]
 
 
 @dataclass(frozen=True)
@@ -329,15 +467,18 @@ def tip_over_gradients(contacts_B: ArrayLike, com_B: ArrayLike,
     P = _contacts(contacts_B)
     c = _vector(com_B, "com_B")
     u, u_norm = _unit(up_B, "up_B")
-    order = support_order(P, u)
+    P_l, u_l = P.tolist(), u.tolist()
+    order_l = _order(P_l, u_l)
+    lam = np.array(_lambdas(P_l, c.tolist(), u_l, order_l))  # the values of tip_over
+    order = np.array(order_l, dtype=int)
     t = _edge_terms(P, c, u, order)
     m = len(P)
-    lam, w, v, v_next, rho, kappa = t["lam"], t["w"], t["v"], t["v_next"], t["rho"], t["kappa"]
+    w, v, v_next, rho, kappa = t["w"], t["v"], t["v_next"], t["rho"], t["kappa"]
     g = (u[None, :] - lam[:, None] * w) / kappa[:, None]
     a = cross3(v_next, g)
     b = cross3(g, v)
     d_ri = (a - v * np.sum(v * a, axis=1, keepdims=True)) / rho[:, None]
-    rho_next = np.roll(rho, -1)
+    rho_next = rho[_next(m)]
     d_rj = (b - v_next * np.sum(v_next * b, axis=1, keepdims=True)) / rho_next[:, None]
     d_contacts = np.zeros((m, m, 3))
     for i in range(m):
@@ -346,9 +487,8 @@ def tip_over_gradients(contacts_B: ArrayLike, com_B: ArrayLike,
     d_com = -(d_ri + d_rj)
     d_up = (w - lam[:, None] * u[None, :]) / u_norm
     weights = -_cyclic_products_except(lam)
-    edges = np.stack([order, np.roll(order, -1)], axis=1)
-    tip = TipOver(lambdas=lam, order=order, Lambda_to=float(1.0 - np.prod(lam)),
-                  margin=float(np.min(lam)), edge_legs=edges)
+    tip = TipOver(lambdas=lam, order=order, Lambda_to=1.0 - _product(lam.tolist()),
+                  margin=float(np.min(lam)), edge_legs=_edges(order_l))
     return TipOverGradients(
         tip=tip, d_contacts=d_contacts, d_com=d_com, d_up=d_up,
         dLambda_contacts=np.einsum("i,ikx->kx", weights, d_contacts),
@@ -538,30 +678,53 @@ def force_angle(contacts_B: ArrayLike, com_B: ArrayLike, up_B: ArrayLike, mass: 
     if f_norm < _DEGENERATE:
         culprit = ("g", g) if extra_force is None else ("extra_force", extra_force)
         raise StabilityError(f"net force on the CoM is zero: {f_r.tolist()}", *culprit)
-    order = support_order(P, u)
-    Q = P[order]
-    Q_next = np.roll(Q, -1, axis=0)
-    m = len(P)
-    thetas = np.zeros(m)
+    order = _order(P.tolist(), u.tolist())
+    thetas = _thetas(P.tolist(), c.tolist(), f_r.tolist(), order, com_B)
+    betas = [t * f_norm for t in thetas]
+    return ForceAngle(betas=np.array(betas), thetas=np.array(thetas),
+                      order=np.array(order, dtype=int), edge_legs=_edges(order), f_r=f_r,
+                      margin=min(betas))
+
+
+def _thetas(P: list[list[float]], c: list[float], f: list[float], order: list[int],
+            com_B: object = None) -> list[float]:
+    """The force angles ``theta_i`` [rad] of :func:`force_angle` on lists: ``P`` (m, 3)
+    contact rows, ``c`` the CoM (3,), ``f`` the net force (3,) [N], all in B; edge ``i`` is
+    ``(order[i], order[i + 1])``. ``com_B``: the value an error names (default ``c``).
+
+    Raises:
+        StabilityError: two contacts of an edge coincide, or the CoM is on its axis.
+    """
+    cx, cy, cz = c
+    fx, fy, fz = f
+    m = len(order)
+    out = []
     for i in range(m):
-        axis = Q_next[i] - Q[i]
-        L = float(np.linalg.norm(axis))
+        qx, qy, qz = P[order[i]]
+        nx, ny, nz = P[order[(i + 1) % m]]
+        ex, ey, ez = nx - qx, ny - qy, nz - qz
+        L = math.sqrt(ex * ex + ey * ey + ez * ez)
         if L < _DEGENERATE:
-            raise StabilityError(f"contacts_B[{int(order[i])}] and "
-                                 f"contacts_B[{int(order[(i + 1) % m])}] coincide",
-                                 "contacts_B", Q[i])
-        a = axis / L
-        proj = np.eye(3) - np.outer(a, a)
-        l_i = proj @ (Q_next[i] - c)
-        l_n = float(np.linalg.norm(l_i))
-        if l_n < _DEGENERATE:
-            raise StabilityError(f"com_B {c.tolist()} lies on the tipover axis "
-                                 f"({int(order[i])}, {int(order[(i + 1) % m])})", "com_B",
-                                 com_B)
-        f_i = proj @ f_r
-        l_hat = l_i / l_n
-        thetas[i] = np.arctan2(cross3(l_hat, f_i) @ a, f_i @ l_hat)
-    betas = thetas * f_norm
-    edges = np.stack([order, np.roll(order, -1)], axis=1)
-    return ForceAngle(betas=betas, thetas=thetas, order=order, edge_legs=edges, f_r=f_r,
-                      margin=float(np.min(betas)))
+            raise StabilityError(f"contacts_B[{order[i]}] and contacts_B[{order[(i + 1) % m]}]"
+                                 " coincide", "contacts_B", np.array(P[order[i]]))
+        ax, ay, az = ex / L, ey / L, ez / L
+        # proj = I - a a^T (np.eye - np.outer), applied to (p_next - c) and to f
+        p00, p01, p02 = 1.0 - ax * ax, 0.0 - ax * ay, 0.0 - ax * az
+        p10, p11, p12 = 0.0 - ay * ax, 1.0 - ay * ay, 0.0 - ay * az
+        p20, p21, p22 = 0.0 - az * ax, 0.0 - az * ay, 1.0 - az * az
+        dx, dy, dz = nx - cx, ny - cy, nz - cz
+        lx = p00 * dx + p01 * dy + p02 * dz
+        ly = p10 * dx + p11 * dy + p12 * dz
+        lz = p20 * dx + p21 * dy + p22 * dz
+        ln = math.sqrt(lx * lx + ly * ly + lz * lz)
+        if ln < _DEGENERATE:
+            raise StabilityError(f"com_B {list(c)} lies on the tipover axis "
+                                 f"({order[i]}, {order[(i + 1) % m]})", "com_B",
+                                 np.array(c) if com_B is None else com_B)
+        gx = p00 * fx + p01 * fy + p02 * fz
+        gy = p10 * fx + p11 * fy + p12 * fz
+        gz = p20 * fx + p21 * fy + p22 * fz
+        lx, ly, lz = lx / ln, ly / ln, lz / ln
+        sin = (ly * gz - lz * gy) * ax + (lz * gx - lx * gz) * ay + (lx * gy - ly * gx) * az
+        out.append(math.atan2(sin, gx * lx + gy * ly + gz * lz))
+    return out

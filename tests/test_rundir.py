@@ -97,3 +97,100 @@ def test_abort_keeps_the_partial_directory_with_its_status(tmp_path: Path) -> No
     assert not out.exists() and part.name == "run" + PARTIAL_SUFFIX
     assert json.loads((part / "run.json").read_text())["status"] == "interrupted"
     assert load_run(part).n_steps == 1
+
+
+def _reference_csv(header: RunHeader, recs: list[StepRecord], precise: bool) -> bytes:
+    """The time series as ``csv.writer`` writes each value formatted on its own (the
+    writer's format before rows were buffered): the bytes the writer must reproduce."""
+    import csv
+    import io
+    import math
+
+    def cell(c, i, r):  # noqa: ANN001, ANN202
+        if c.per:
+            v = getattr(r, c.field)
+            v = (math.nan if v is None else v[i]) if c.index is None else v[i][c.index]
+        else:
+            v = getattr(r, c.field) if c.index is None else getattr(r, c.field)[c.index]
+        if c.kind == "float":
+            return format(float(v), ".17g" if precise else c.fmt)
+        return str(int(v)) if c.kind in ("int", "bool") else str(v or "")
+
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    cols = header.expand()
+    w.writerow([name for _, name, _ in cols])
+    for r in recs:
+        w.writerow([cell(c, i, r) for c, _, i in cols])
+    return buf.getvalue().encode()
+
+
+def awkward_record(k: int, arms: int) -> StepRecord:
+    """Special floats, text that needs quoting, every container type, physics and arms."""
+    r = record(k)
+    odd = [np.nan, np.inf, -np.inf, -0.0, 1e300, 5e-324, 0.0078125, 2.5e-7, np.float32(0.1)]
+    r.margin, r.Lambda_to, r.force_angle = odd[k % 9], odd[(k + 1) % 9], odd[(k + 2) % 9]
+    r.step_time, r.eq_residual = odd[(k + 3) % 9], odd[(k + 4) % 9]
+    r.base = list(r.base) if k % 2 else tuple(r.base)
+    r.end = [np.asarray(e) for e in r.end] if k % 3 else np.asarray(r.end)
+    r.status = ['say "hi"', "two\nlines", "a,b", "", "plain"][k % 5]
+    r.rate_saturated = "a/j1 a/j2" if k % 2 else ""
+    r.phase, r.limit_violations = np.int64(k - 1), np.float64(k)
+    r.plant_converged = np.bool_(k % 2)
+    if k % 2:
+        r.slip, r.normal_force, r.torque = [0.1, np.nan], np.array([3.0, 4.5]), (1.5, -2.0)
+    r.arm_end = np.arange(3.0 * arms).reshape(arms, 3) * (k + 1)
+    r.arm_rpy = [np.array([0.1, -0.2, 0.3]) * k] * arms
+    r.arm_err, r.arm_rot_err = [np.nan] * arms, np.full(arms, 1e-3 * k)
+    return r
+
+
+@pytest.mark.parametrize(("precise", "arms", "chunk"), [(False, (), 500), (True, (), 3),
+                                                        (False, ("arm",), 1),
+                                                        (True, ("a", "b"), 4)])
+def test_rows_are_the_bytes_of_csv_writer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          precise: bool, arms: tuple[str, ...], chunk: int
+                                          ) -> None:
+    import hybrid_qp.rundir.writer as writer
+
+    monkeypatch.setattr(writer, "CHUNK_ROWS", chunk)
+    header = RunHeader(HEADER.joints, HEADER.legs, arms)
+    recs = [awkward_record(k, len(arms)) for k in range(11)]
+    w = RunWriter(tmp_path / "run", header, {"status": "running"}, precise=precise)
+    for r in recs:
+        w.append(r)
+    out = w.close({"status": "completed"})
+    assert (out / "timeseries.csv").read_bytes() == _reference_csv(header, recs, precise)
+    run = load_run(out)
+    assert run.n_steps == 11 and run.mode.tolist()[:2] == ["rolling", "walking"]
+
+
+def test_rows_are_written_in_chunks_and_on_exit(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import hybrid_qp.rundir.writer as writer
+
+    monkeypatch.setattr(writer, "CHUNK_ROWS", 3)
+    out = tmp_path / "run"
+    csv_path = tmp_path / ("run" + PARTIAL_SUFFIX) / "timeseries.csv"
+    with pytest.raises(RuntimeError), RunWriter(out, HEADER, {"status": "running"}) as w:
+        for k in range(5):
+            w.append(record(k))
+            lines = csv_path.read_text().count("\n")
+            assert lines == 1 + 3 * ((k + 1) // 3)  # the header, then whole chunks
+        raise RuntimeError("the loop fails")
+    assert csv_path.read_text().count("\n") == 6  # the exit wrote the pending rows
+    part = w.abort({"status": "failed:RuntimeError"})
+    assert load_run(part).n_steps == 5
+
+
+def test_rows_are_written_at_least_every_flush_period(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import hybrid_qp.rundir.writer as writer
+
+    monkeypatch.setattr(writer, "FLUSH_PERIOD", 0.0)
+    w = RunWriter(tmp_path / "run", HEADER, {"status": "running"})
+    w.append(record(0))
+    part = tmp_path / ("run" + PARTIAL_SUFFIX)
+    assert load_run(part).n_steps == 1  # readable while the run goes on
+    w.append(record(1))
+    assert w.abort({"status": "interrupted"}) == part and load_run(part).n_steps == 2

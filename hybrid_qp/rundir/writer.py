@@ -215,6 +215,7 @@ class RunWriter:
             self._fh: IO[str] | None = open(self.partial_dir / TIMESERIES_CSV, "w",
                                             newline="")
             csv.writer(self._fh).writerow([name for _, name, _ in cols])
+            self._fh.flush()
         except OSError as exc:
             self._lock.release()
             raise OutputError(self.partial_dir, "write the run directory",

@@ -40,6 +40,7 @@ resumes from where the robot is, not from where the clock is.
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -78,7 +79,7 @@ from hybrid_qp.sim.reference import (
 )
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.sim.stance_point import contact_offsets, rows_at_contacts
-from hybrid_qp.stability import force_angle, support_points, tip_over, up_in_body
+from hybrid_qp.stability import checked_up_in_body, support_margins, support_points, tip_margins
 
 if TYPE_CHECKING:
     from hybrid_qp.sim.mujoco.plant import MujocoPlant
@@ -125,8 +126,13 @@ def body_jump(T_prev: pin.SE3, T_new: pin.SE3, body_twist: np.ndarray, dt: float
         ``T_cmd = T_prev exp6(body_twist dt)``.
     """
     T_cmd = T_prev * pin.exp6(pin.Motion(np.asarray(body_twist, dtype=float) * dt))
-    return (float(np.linalg.norm(T_new.translation - T_cmd.translation)),
-            float(np.linalg.norm(pin.log3(T_cmd.rotation.T @ T_new.rotation))))
+    return (_norm3((T_new.translation - T_cmd.translation).tolist()),
+            _norm3(pin.log3(T_cmd.rotation.T @ T_new.rotation).tolist()))
+
+
+def _norm3(v: list[float]) -> float:
+    """``|v|`` of a 3-vector, as ``np.linalg.norm`` (``sqrt(v . v)``) computes it."""
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 @dataclass
@@ -329,7 +335,6 @@ class Simulation:
         k = 0
         bar = ProgressBar(n_steps, progress, f"{sc.name}/{self.formulation.name}")
         m = self.model
-        legs = m.legs
         try:
             with writer:
                 state = self.initial_state()
@@ -340,11 +345,13 @@ class Simulation:
                     task.arm: task.resolve(starts[[li.limb.name for li in m.arms].index(
                         task.arm)]) for task in sc.arm_tasks}
                 t_path = 0.0  # the robot's progress along the path, as a path time
+                # the leg-end positions and the attitude of `state` (the last row's)
+                ends = [p.translation for p in leg_end_poses(m, state.qj, state.T_world_B)]
+                rpy = pin.rpy.matrixToRpy(state.T_world_B.rotation)
                 for k in range(n_steps):
                     t = k * sc.dt
-                    poses = leg_end_poses(m, state.qj, state.T_world_B)
-                    feet_W = {li.limb.name: p.translation for li, p in zip(legs, poses)}
-                    roll, pitch, yaw = pin.rpy.matrixToRpy(state.T_world_B.rotation)
+                    feet_W = dict(zip(self.legs, ends))
+                    roll, pitch, yaw = rpy
                     base_xy = state.T_world_B.translation[:2]
                     if mode == "walking":  # the walk sets its own pace: progress, not clock
                         t_path = sc.path.progress_time(base_xy, t_path)
@@ -393,15 +400,14 @@ class Simulation:
                         contact = [i for i, s in enumerate(state.stance) if s]
                     if len(contact) >= 3:
                         P, c = self._contact_points_B(state, contact)
-                        up = up_in_body(state.T_world_B.rotation)
-                        tip = tip_over(P, c, up)
-                        margin, Lambda_to = tip.margin, tip.Lambda_to
-                        fa_margin = force_angle(P, c, up, m.total_mass).margin
+                        margin, Lambda_to, fa_margin = support_margins(
+                            P, c, checked_up_in_body(state.T_world_B.rotation), m.total_mass)
                     else:  # on a line or a point (a physics plant only): no support polygon
                         margin = Lambda_to = fa_margin = float("nan")
                         support_lost = {"row": k, "t": t + sc.dt,
                                         "carrying": [self.legs[i] for i in contact]}
-                    new_poses = leg_end_poses(m, state.qj, state.T_world_B)
+                    ends = [p.translation for p in leg_end_poses(m, state.qj, state.T_world_B)]
+                    rpy = pin.rpy.matrixToRpy(state.T_world_B.rotation)
                     arm_poses, arm_err, arm_rot = arm_task_errors(
                         m, state.qj, state.T_world_B, self.ctx.arm_tasks, t + sc.dt)
                     phase = (-1 if mode == "rolling" else
@@ -409,9 +415,8 @@ class Simulation:
                              else len(self.legs))
                     writer.append(StepRecord(
                         t=t + sc.dt, mode=mode, phase=phase,
-                        base=state.T_world_B.translation,
-                        rpy=pin.rpy.matrixToRpy(state.T_world_B.rotation), q=state.qj,
-                        contact=carrying, end=[pz.translation for pz in new_poses],
+                        base=state.T_world_B.translation, rpy=rpy, q=state.qj,
+                        contact=carrying, end=ends,
                         des=[des[lg] for lg in self.legs], margin=margin,
                         Lambda_to=Lambda_to, force_angle=fa_margin, status=result.status,
                         solver=result.solver, fallback=result.fallback or "",
@@ -475,7 +480,7 @@ class Simulation:
         legs = [i for i, lg in enumerate(self.legs) if lg != nxt]
         meas = self.plant.measure(state)
         P, c = support_points(self.model, meas.qj, legs)
-        return tip_over(P, c, up_in_body(meas.T_world_B.rotation)).margin
+        return tip_margins(P, c, checked_up_in_body(meas.T_world_B.rotation))[0]
 
     def _rough_ahead(self, t: float) -> bool:
         sc = self.scenario
