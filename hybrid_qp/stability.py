@@ -524,7 +524,7 @@ def support_points(model: KinematicsModel, qj: ArrayLike,
     """
     legs = check_contact_legs(model, contact_legs)
     q = _vector(qj, "qj", model.n_joints)
-    P = np.array([model.frame_pose(model.legs[k].end_frame, q).translation for k in legs])
+    P = np.array(model.frame_positions([model.legs[k].end_frame for k in legs], q))
     return P, model.com(q)
 
 

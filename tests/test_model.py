@@ -176,3 +176,18 @@ def test_wheel_and_foot_carriers(rover_model, silo4_model):
             if li.wheel is not None:  # the carrier joint is the one before the wheel
                 wheel_jid = m.model.getJointId(f"{li.limb.name}/{m.joints[li.wheel].name}")
                 assert m.model.parents[wheel_jid] == carrier.parentJoint
+
+
+@pytest.mark.parametrize("robot", ["silo4", "rover", "hexapod"])
+def test_frame_positions_are_the_frame_poses_origins(robot, request, random_q):
+    model = request.getfixturevalue(f"{robot}_model")
+    rng = np.random.default_rng(11)
+    frames = [li.end_frame for li in model.limbs]
+    for _ in range(20):
+        qj = random_q(model, rng)
+        T = _random_pose(rng)
+        for T_W_B in (T, None):
+            got = model.frame_positions(frames, qj, T_W_B)
+            want = [model.frame_pose(f, qj, T_W_B).translation for f in frames]
+            for g, w in zip(got, want):
+                np.testing.assert_array_equal(g, w)  # the same arithmetic, to the bit

@@ -220,6 +220,17 @@ class KinematicsModel:
         T_B_F = self._dB.oMf[fid]
         return pin.SE3(T_B_F) if T_world_B is None else T_world_B * T_B_F
 
+    def frame_positions(self, frames: list[int], qj: np.ndarray,
+                        T_world_B: pin.SE3 | None = None) -> list[np.ndarray]:
+        """Origins ``(3,)`` [m] of frames (ids) in the world (in B when ``T_world_B`` is
+        None): ``frame_pose(f, qj, T_world_B).translation`` of each, with one kinematics
+        check and no intermediate poses (the closed loop's leg ends)."""
+        self._update_B(qj)
+        oMf = self._dB.oMf
+        if T_world_B is None:
+            return [oMf[f].translation for f in frames]
+        return [T_world_B.act(oMf[f].translation) for f in frames]
+
     def T_B_E(self, limb: int | str, qj: np.ndarray) -> pin.SE3:
         """Leg-end pose ``T_B_Ei(q_i)`` in the body frame."""
         li = self.limbs[limb] if isinstance(limb, int) else self.limb_index(limb)

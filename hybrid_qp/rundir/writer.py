@@ -105,8 +105,18 @@ def _vector_getter(n: int, comps: tuple[int, ...]) -> Callable[[Any], list[Any]]
     if not comps:
         nans = [math.nan] * n
         return lambda v: nans if v is None else _listed(v, n)[:n]
-    return lambda v: [(r.tolist() if isinstance(r, np.ndarray) else r)[c]
-                      for r in _listed(v, n)[:n] for c in comps]
+    k = len(comps)
+    leading = comps == tuple(range(k))  # the first k components: a slice of each item
+
+    def get(v: Any) -> list[Any]:
+        if leading and isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] >= k:
+            return _listed(v[:n, :k].ravel(), n * k)
+        out: list[Any] = []
+        for item in _listed(v, n)[:n]:
+            row = _listed(item, k)
+            out += row[:k] if leading else [row[c] for c in comps]
+        return out
+    return get
 
 
 class _RowFormat:

@@ -75,7 +75,6 @@ from hybrid_qp.sim.reference import (
     arm_end_poses,
     arm_task_errors,
     build_reference,
-    leg_end_poses,
 )
 from hybrid_qp.sim.scenario import Scenario, load_scenario, load_scenario_robot, planned_steps
 from hybrid_qp.sim.stance_point import contact_offsets, rows_at_contacts
@@ -335,6 +334,7 @@ class Simulation:
         k = 0
         bar = ProgressBar(n_steps, progress, f"{sc.name}/{self.formulation.name}")
         m = self.model
+        end_frames = [li.end_frame for li in m.legs]
         try:
             with writer:
                 state = self.initial_state()
@@ -346,7 +346,7 @@ class Simulation:
                         task.arm)]) for task in sc.arm_tasks}
                 t_path = 0.0  # the robot's progress along the path, as a path time
                 # the leg-end positions and the attitude of `state` (the last row's)
-                ends = [p.translation for p in leg_end_poses(m, state.qj, state.T_world_B)]
+                ends = m.frame_positions(end_frames, state.qj, state.T_world_B)
                 rpy = pin.rpy.matrixToRpy(state.T_world_B.rotation)
                 for k in range(n_steps):
                     t = k * sc.dt
@@ -382,7 +382,7 @@ class Simulation:
                     stance = tuple(gphase is None or gphase.swing != lg for lg in self.legs)
                     result, des, t_ctrl = self.control_step(state, t_path, mode, gphase,
                                                             stance, t)
-                    if not np.all(np.isfinite(result.qj_dot)):
+                    if not np.isfinite(result.qj_dot).all():
                         status = "stopped:nan_command"
                         break
                     ps = self.plant.step(state, result.qj_dot, sc.dt, mode=mode, stance=stance)
@@ -406,7 +406,7 @@ class Simulation:
                         margin = Lambda_to = fa_margin = float("nan")
                         support_lost = {"row": k, "t": t + sc.dt,
                                         "carrying": [self.legs[i] for i in contact]}
-                    ends = [p.translation for p in leg_end_poses(m, state.qj, state.T_world_B)]
+                    ends = m.frame_positions(end_frames, state.qj, state.T_world_B)
                     rpy = pin.rpy.matrixToRpy(state.T_world_B.rotation)
                     arm_poses, arm_err, arm_rot = arm_task_errors(
                         m, state.qj, state.T_world_B, self.ctx.arm_tasks, t + sc.dt)
@@ -439,7 +439,8 @@ class Simulation:
                         arm_err=arm_err,
                         arm_rot_err=arm_rot,
                         **_physics(ps.physics)))
-                    bar.update(k, f"{mode} margin {margin:+.2f}")
+                    if bar.enabled:
+                        bar.update(k, f"{mode} margin {margin:+.2f}")
                     if jump_m > thr.discontinuity_m or jump_rad > thr.discontinuity_rad:
                         status = "failed:discontinuity"
                         jump_stop = {"row": k, "t": t + sc.dt, "jump_m": jump_m,
