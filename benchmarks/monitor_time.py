@@ -100,6 +100,8 @@ def own_work(scenario: str, formulation: str, duration: float, out: Path) -> lis
     saved = {name: getattr(runner, name) for name in FOREIGN_FUNCTIONS + ("ProgressBar",)}
 
     class Bar:
+        enabled = True  # the loop may skip update() of a bar that draws nothing
+
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             pass
 

@@ -279,9 +279,11 @@ class KinematicsModel:
             return
         q = self._q.copy()
         q[self._iq] = qj
-        Jc = pin.jacobianCenterOfMass(self.model, self._data_com, q, False)
+        # the Jacobian pass also gives the CoM (centerOfMass alone rounds differently);
+        # its (v_B, qj_dot) columns are assembled when asked for (com_jacobian)
+        self._Jc = pin.jacobianCenterOfMass(self.model, self._data_com, q, False)
         self._com_B = np.array(self._data_com.com[0])
-        self._Jcom_B = np.hstack([Jc[:, :6], Jc[:, self._iv]])
+        self._Jcom_B: np.ndarray | None = None
         self._com_key = key
 
     def com(self, qj: np.ndarray, T_world_B: pin.SE3 | None = None) -> np.ndarray:
@@ -293,6 +295,8 @@ class KinematicsModel:
     def com_jacobian(self, qj: np.ndarray, T_world_B: pin.SE3 | None = None) -> np.ndarray:
         """``d com_world / d (v_B, qj_dot)``: ``(3, 6 + n_joints)`` (``com_B`` when no pose)."""
         self._update_com(qj)
+        if self._Jcom_B is None:
+            self._Jcom_B = np.hstack([self._Jc[:, :6], self._Jc[:, self._iv]])
         J = self._Jcom_B.copy()
         return J if T_world_B is None else T_world_B.rotation @ J
 

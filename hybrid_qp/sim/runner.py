@@ -124,7 +124,7 @@ def body_jump(T_prev: pin.SE3, T_new: pin.SE3, body_twist: np.ndarray, dt: float
         ``(|p_new - p_cmd| [m], |log3(R_cmd^T R_new)| [rad])`` with
         ``T_cmd = T_prev exp6(body_twist dt)``.
     """
-    T_cmd = T_prev * pin.exp6(pin.Motion(np.asarray(body_twist, dtype=float) * dt))
+    T_cmd = T_prev * pin.exp6(np.asarray(body_twist, dtype=float) * dt)
     return (_norm3((T_new.translation - T_cmd.translation).tolist()),
             _norm3(pin.log3(T_cmd.rotation.T @ T_new.rotation).tolist()))
 
