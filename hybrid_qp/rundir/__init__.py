@@ -9,7 +9,8 @@ A run directory holds::
 
 :class:`RunWriter` builds it in ``<out>.partial/`` and renames it to ``<out>/`` when the run
 ends, so a finished directory is always complete; an interrupted run leaves
-``<out>.partial/`` with a readable time series (flushed about every second) and ``run.json``
+``<out>.partial/`` with a readable time series (rows written in chunks, at least about every
+second, and the pending ones when the run stops) and ``run.json``
 saying ``interrupted``.
 
 Files: ``files`` (names), ``columns`` (the declaration), ``writer`` (:class:`RunWriter`),
