@@ -283,12 +283,15 @@ class RunWriter:
             self._write_pending()
 
     def _write_pending(self) -> None:
-        """Write the pending rows and flush the file."""
+        """Write the pending rows and flush the file.
+
+        Rows stay pending until their text is made (an interrupt while formatting leaves
+        them to the exit's or :meth:`abort`'s write); a failed write is not retried, which
+        could write rows twice."""
         assert self._fh is not None
-        try:
-            self._fh.write(self._format.lines(self._pending))
-        finally:  # a failed write is not retried (the rows would be written twice)
-            self._pending.clear()
+        text = self._format.lines(self._pending)
+        self._pending.clear()
+        self._fh.write(text)
         self._fh.flush()
         self._last_flush = time.perf_counter()
 
