@@ -137,6 +137,9 @@ def test_interrupted_run_keeps_a_readable_partial_time_series(tmp_path):
     assert info["status"] == "interrupted"
     data = load_run(partial)
     assert len(data.t) >= 100 and math.isfinite(float(data.t[-1]))
+    # every step finished before the interrupt is in the file (the rows are written in
+    # chunks; the exit writes the pending ones)
+    assert len(data.t) == info["steps"] == 120 and not data.truncated
 
 
 def test_body_jump_is_the_motion_beyond_the_commanded_twist() -> None:
