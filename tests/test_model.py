@@ -191,3 +191,6 @@ def test_frame_positions_are_the_frame_poses_origins(robot, request, random_q):
             want = [model.frame_pose(f, qj, T_W_B).translation for f in frames]
             for g, w in zip(got, want):
                 np.testing.assert_array_equal(g, w)  # the same arithmetic, to the bit
+            model.frame_positions(frames, random_q(model, rng), T_W_B)
+            for g, w in zip(got, want):  # not views of the model's cache
+                np.testing.assert_array_equal(g, w)

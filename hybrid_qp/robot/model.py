@@ -227,8 +227,8 @@ class KinematicsModel:
         check and no intermediate poses (the closed loop's leg ends)."""
         self._update_B(qj)
         oMf = self._dB.oMf
-        if T_world_B is None:
-            return [oMf[f].translation for f in frames]
+        if T_world_B is None:  # copies: the cached data's own arrays change with qj
+            return [oMf[f].translation.copy() for f in frames]
         return [T_world_B.act(oMf[f].translation) for f in frames]
 
     def T_B_E(self, limb: int | str, qj: np.ndarray) -> pin.SE3:
