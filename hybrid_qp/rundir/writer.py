@@ -175,7 +175,7 @@ class _RowFormat:
         return out
 
     def lines(self, rows: list[list[Any]]) -> str:
-        """The CSV lines (``\r\n``-terminated, as ``csv.writer``) of rows of :meth:`values`."""
+        """The CSV lines (CRLF-terminated, as ``csv.writer``) of rows of :meth:`values`."""
         fmt, order = self._format, self._in_file_order
         return "".join([fmt % order(v) for v in rows])
 
