@@ -79,17 +79,40 @@ def support_plane_attitude(points_W: np.ndarray, yaw: float) -> tuple[float, flo
 
     The plane ``z = a x + b y + c`` is expressed in the heading frame of yaw ``yaw``: pitch is
     the slope along the heading (nose up positive for ``R = Rz Ry Rx``: pitch = -atan(slope)),
-    roll the slope across it.
+    roll the slope across it. The slopes ``(a, b)`` solve the normal equations in centred
+    coordinates (2 x 2, closed form); points that leave them (nearly) singular (collinear,
+    fewer than three) take numpy's minimum-norm least squares.
     """
     P = np.asarray(points_W, dtype=float)
-    M = np.column_stack([P[:, 0], P[:, 1], np.ones(len(P))])
-    (a, b, _), *_ = np.linalg.lstsq(M, P[:, 2], rcond=None)
+    a, b = _plane_slopes(P)
     cy, sy = math.cos(yaw), math.sin(yaw)
     slope_fwd = a * cy + b * sy
     slope_left = -a * sy + b * cy
     pitch = -math.atan(slope_fwd)
     roll = math.atan(slope_left * math.cos(pitch))
     return roll, pitch
+
+
+def _plane_slopes(P: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` of the least-squares plane ``z = a x + b y + c`` through ``P`` (m, 3)."""
+    xs, ys, zs = P[:, 0].tolist(), P[:, 1].tolist(), P[:, 2].tolist()
+    m = len(xs)
+    if m >= 3:
+        xm, ym, zm = sum(xs) / m, sum(ys) / m, sum(zs) / m
+        sxx = sxy = syy = sxz = syz = 0.0
+        for x, y, z in zip(xs, ys, zs):
+            dx, dy, dz = x - xm, y - ym, z - zm
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+            sxz += dx * dz
+            syz += dy * dz
+        det = sxx * syy - sxy * sxy
+        if det > 1e-12 * sxx * syy:
+            return (syy * sxz - sxy * syz) / det, (sxx * syz - sxy * sxz) / det
+    M = np.column_stack([P[:, 0], P[:, 1], np.ones(m)])
+    (a, b, _), *_ = np.linalg.lstsq(M, P[:, 2], rcond=None)
+    return float(a), float(b)
 
 
 @dataclass(frozen=True)

@@ -53,7 +53,7 @@ import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -61,7 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 from hybrid_qp.config import Fields, bare_message
 from hybrid_qp.exceptions import ScenarioError
 
-__all__ = ["Path", "CirclePath", "PiecewisePath", "LinePath", "PolylinePath",
+__all__ = ["Path", "PathFrame", "CirclePath", "PiecewisePath", "LinePath", "PolylinePath",
            "FigureEightPath", "Segment", "path_from_config", "path_from_dict", "PATH_KINDS",
            "MAX_COORD", "MAX_PERIOD", "MAX_RADIUS", "MAX_SPEED", "MAX_WAYPOINTS", "MAX_TURN",
            "DEFAULT_SPEED", "PROJECT_WINDOW", "wrap_angle"]
@@ -88,6 +88,28 @@ def wrap_angle(a: ArrayLike) -> FloatOrArray:
     """Wrap angles [rad] to ``[-pi, pi)``."""
     w = (np.asarray(a, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
     return float(w) if w.ndim == 0 else w
+
+
+def _wrap(a: float) -> float:
+    """:func:`wrap_angle` of one float (the same operations)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class PathFrame(NamedTuple):
+    """The path frame at one time, as floats (:meth:`Path.frame`): the values of
+    ``point``, ``heading`` (wrapped), ``tangent``, ``left``, ``velocity`` and
+    ``heading_rate`` at that time [m, rad, m/s, rad/s], in W."""
+
+    x: float
+    y: float
+    heading: float
+    tx: float
+    ty: float
+    lx: float
+    ly: float
+    vx: float
+    vy: float
+    yaw_rate: float
 
 
 def _scalar_or(a: NDArray[np.float64]) -> FloatOrArray:
@@ -217,6 +239,44 @@ class CirclePath:
         yaw = np.asarray(self.heading(t))
         return np.concatenate([p, yaw[..., None]], axis=-1)
 
+    def frame(self, t: float) -> PathFrame:
+        """The path frame at one time ``t`` [s] (:class:`PathFrame`), in closed form with
+        ``math``: the same operations as the array methods, so the same values. The last
+        time's frame is kept (the reference asks for it once per leg)."""
+        t = float(t)
+        last = self.__dict__.get("_last_frame")
+        if last is not None and last[0] == t:
+            return last[1]
+        a = self.start_angle + self.angular_rate * t
+        ux, uy = math.cos(a), math.sin(a)
+        d = self.direction
+        tx, ty = d * -uy, d * ux
+        v = self.speed
+        cx, cy = self.center
+        f = PathFrame(cx + self.radius * ux, cy + self.radius * uy,
+                      _wrap(a + self.direction * math.pi / 2.0), tx, ty, -d * ux, -d * uy,
+                      v * tx, v * ty, self.angular_rate)
+        object.__setattr__(self, "_last_frame", (t, f))  # frozen: not a field, not compared
+        return f
+
+    def side_point_xy(self, t: float, lateral_offset: float,
+                      longitudinal_offset: float = 0.0) -> tuple[float, float]:
+        """:meth:`side_point` at one time ``t`` [s], as floats ``(x, y)`` [m]."""
+        f = self.frame(t)
+        lon, lat = float(longitudinal_offset), float(lateral_offset)
+        qx = f.x + lon * f.tx + lat * f.lx
+        qy = f.y + lon * f.ty + lat * f.ly
+        return self._closest_xy(qx, qy, lat)
+
+    def _closest_xy(self, qx: float, qy: float, lateral_offset: float) -> tuple[float, float]:
+        """:meth:`closest_point` of one point, as floats."""
+        cx, cy = self.center
+        dx, dy = qx - cx, qy - cy
+        rho = math.sqrt(dx * dx + dy * dy)
+        ux, uy = (dx / rho, dy / rho) if rho > 0.0 else (1.0, 0.0)
+        r = self.side_radius(lateral_offset)
+        return cx + r * ux, cy + r * uy
+
     def progress_time(self, point: ArrayLike, t_near: float) -> float:
         """The path time [s] whose path point lies on the radial line through ``point``.
 
@@ -227,10 +287,12 @@ class CirclePath:
             point: (2,) horizontal position [m].
             t_near: A time near the answer [s] (e.g. the previous progress).
         """
-        p = _points(np.asarray(point, dtype=float)[:2], "progress_time") - np.asarray(self.center)
-        a = math.atan2(float(p[1]), float(p[0]))
-        d = float(wrap_angle(a - float(self.angle(t_near))))
-        return float(t_near) + d / self.angular_rate
+        if not (type(point) is np.ndarray and point.ndim == 1 and point.shape[0] >= 2):
+            point = _points(np.asarray(point, dtype=float)[:2], "progress_time")
+        a = math.atan2(float(point[1]) - self.center[1], float(point[0]) - self.center[0])
+        t0 = float(t_near)
+        d = _wrap(a - (self.start_angle + self.angular_rate * t0))
+        return t0 + d / self.angular_rate
 
     def arc_length(self, t: ArrayLike, lateral_offset: float = 0.0) -> FloatOrArray:
         """Distance [m] travelled by time ``t`` [s] along the circle of ``lateral_offset``
@@ -297,6 +359,8 @@ class CirclePath:
         """The point of the side circle on the radial line through
         :meth:`offset_point` ``(t, lateral, longitudinal)``: the desired position of a
         wheel/foot mounted ``longitudinal_offset`` ahead of the body centre. (2,) or (..., 2)."""
+        if isinstance(t, (float, int)):
+            return np.array(self.side_point_xy(t, lateral_offset, longitudinal_offset))
         return self.closest_point(self.offset_point(t, lateral_offset, longitudinal_offset),
                                   lateral_offset)
 
@@ -381,11 +445,13 @@ class CirclePath:
         ``steer``: how far the track lies to the left of the point, ``direction *
         (|p - c| - side_radius)`` (positive: steer left). ``t_near`` unused.
         """
-        rad = np.asarray(point, dtype=float)[:2] - np.asarray(self.center)
-        dist = float(np.hypot(*rad))
-        tang = self.direction * np.array([-rad[1], rad[0]]) / max(dist, 1e-9)
+        p = np.asarray(point, dtype=float)
+        rx, ry = float(p[0]) - self.center[0], float(p[1]) - self.center[1]
+        dist = float(np.hypot(rx, ry))  # numpy's hypot (math.hypot rounds differently)
+        m = max(dist, 1e-9)
+        d = self.direction
         radial_err = dist - self.side_radius(lateral_offset)
-        return math.atan2(tang[1], tang[0]), self.direction * radial_err
+        return math.atan2(d * rx / m, d * -ry / m), d * radial_err
 
     def bounds(self, t_end: float) -> tuple[float, float, float, float]:
         """``(x_min, x_max, y_min, y_max)`` [m] of the whole circle (``t_end`` unused)."""
@@ -658,6 +724,20 @@ class PiecewisePath:
         t = self.progress_time(points, t_near)
         return np.asarray(self.side_track(t, lateral_offset))
 
+    def frame(self, t: float) -> PathFrame:
+        """The path frame at one time ``t`` [s] (:class:`PathFrame`)."""
+        (x, y), (tx, ty), (lx, ly) = self.point(t), self.tangent(t), self.left(t)
+        vx, vy = self.velocity(t)
+        return PathFrame(float(x), float(y), float(self.heading(t)), float(tx), float(ty),
+                         float(lx), float(ly), float(vx), float(vy),
+                         float(self.heading_rate(t)))
+
+    def side_point_xy(self, t: float, lateral_offset: float,
+                      longitudinal_offset: float = 0.0) -> tuple[float, float]:
+        """:meth:`side_point` at one time ``t`` [s], as floats ``(x, y)`` [m]."""
+        x, y = self.side_point(t, lateral_offset, longitudinal_offset)
+        return float(x), float(y)
+
     def side_point(self, t: ArrayLike, lateral_offset: float,
                    longitudinal_offset: float = 0.0) -> NDArray[np.float64]:
         """The point of the side track on the path normal through :meth:`offset_point`: the
@@ -885,6 +965,9 @@ class Path(Protocol):
     def left(self, t: ArrayLike) -> NDArray[np.float64]: ...
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...
     def body_pose(self, t: ArrayLike) -> NDArray[np.float64]: ...
+    def frame(self, t: float) -> PathFrame: ...
+    def side_point_xy(self, t: float, lateral_offset: float,
+                      longitudinal_offset: float = 0.0) -> tuple[float, float]: ...
     def offset_point(self, t: ArrayLike, lateral_offset: float,
                      longitudinal_offset: float = 0.0) -> NDArray[np.float64]: ...
     def side_track(self, t: ArrayLike, lateral_offset: float) -> NDArray[np.float64]: ...

@@ -33,7 +33,9 @@ no reference (its defaults, joints held and end twist unknown, need none).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -48,9 +50,11 @@ from hybrid_qp.partition import (
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.arm_task import ArmTask
 from hybrid_qp.sim.gait import GaitPhase
-from hybrid_qp.sim.path import Path, wrap_angle
+from hybrid_qp.sim.path import Path, _wrap
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.terrain import Terrain
+
+_ZERO = (0.0, 0.0, 0.0)
 
 __all__ = ["ReferenceContext", "leg_end_poses", "arm_end_poses", "arm_task_errors",
            "build_reference"]
@@ -82,9 +86,22 @@ class ReferenceContext:
     arm_tasks: dict[str, ArmTask] = field(default_factory=dict)
 
 
+_POSES: list[tuple[object, bytes, bytes, bytes, list[pin.SE3]]] = []  # the last call's
+
+
 def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
-    """World poses of every leg's end frame."""
-    return [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.legs]
+    """World poses of every leg's end frame (``model.legs`` order; do not modify them).
+
+    The last call's poses are kept: a call with the same model, ``qj`` and ``T_world_B``
+    (bit for bit; the runner asks for the poses of each state twice) returns them again.
+    """
+    key = (np.asarray(qj, dtype=float).tobytes(), T_world_B.translation.tobytes(),
+           T_world_B.rotation.tobytes())
+    if _POSES and _POSES[0][0] is model and _POSES[0][1:4] == key:
+        return list(_POSES[0][4])
+    poses = [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.legs]
+    _POSES[:] = [(model, *key, poses)]
+    return list(poses)
 
 
 def arm_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
@@ -111,15 +128,52 @@ def arm_task_errors(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3,
     return poses, ep, er
 
 
-def _set_leg(rates: dict[str, float], errors: dict[str, float], leg: str, R_WE: np.ndarray,
-             v_W: np.ndarray, e_W: np.ndarray, w_W: np.ndarray, ew_W: np.ndarray) -> None:
-    v, e, w, ew = R_WE.T @ v_W, R_WE.T @ e_W, R_WE.T @ w_W, R_WE.T @ ew_W
-    for k, c in enumerate(END_COMPONENTS[:3]):
-        rates[end_quantity(leg, c)] = float(v[k])
-        errors[end_quantity(leg, c)] = float(e[k])
-    for k, c in enumerate(END_COMPONENTS[3:]):
-        rates[end_quantity(leg, c)] = float(w[k])
-        errors[end_quantity(leg, c)] = float(ew[k])
+_SLOTS: dict[int, tuple[PhasePartition, dict[str, int]]] = {}
+
+
+def _slots(part: PhasePartition) -> dict[str, int]:
+    """{quantity name: its index in ``part``'s ``Y`` vector} (:meth:`PhasePartition.vector`)."""
+    hit = _SLOTS.get(id(part))
+    if hit is None or hit[0] is not part:
+        if len(_SLOTS) > 256:
+            _SLOTS.clear()
+        hit = _SLOTS[id(part)] = (part, {part.names[i]: k for k, i in enumerate(part.Y)})
+    return hit[1]
+
+
+@lru_cache(maxsize=None)
+def _end_names(leg: str) -> tuple[str, ...]:
+    """The six ``<leg>.end.*`` quantity names, END_COMPONENTS order."""
+    return tuple(end_quantity(leg, c) for c in END_COMPONENTS)
+
+
+_BODY = tuple(body_quantity(c) for c in ("x", "y", "z", "roll", "pitch", "yaw"))
+
+
+class _Vectors:
+    """``Y_rate`` and ``E`` of one partition, filled by quantity name (others stay 0)."""
+
+    def __init__(self, part: PhasePartition) -> None:
+        self.slots = _slots(part)
+        self.rate = np.zeros(len(part.Y))
+        self.error = np.zeros(len(part.Y))
+
+    def set(self, name: str, rate: float, error: float) -> None:
+        k = self.slots.get(name)
+        if k is not None:
+            self.rate[k] = rate
+            self.error[k] = error
+
+    def set_end(self, leg: str, v: Sequence[float], e: Sequence[float],
+                w: Sequence[float], ew: Sequence[float]) -> None:
+        """A leg end's (v, w) rates and errors, each (3,) in E_i axes."""
+        for name, a, b in zip(_end_names(leg), (*v, *w), (*e, *ew)):
+            self.set(name, float(a), float(b))
+
+
+def _mean(values: list[float]) -> float:
+    """``np.mean`` of a few floats (numpy sums fewer than 8 in order)."""
+    return sum(values) / len(values) if len(values) < 8 else float(np.mean(values))
 
 
 def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: ReferenceContext,
@@ -130,73 +184,72 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
 
     ``t`` is the path time, ``t_clock`` the run's clock (arm tasks; default ``t``).
     ``desired_points`` maps each leg to its desired (2,) point on its side track (for logs).
+
+    A world vector ``(0, 0, z)`` is ``z R[2, :]`` in E_i axes exactly (``R^T`` times it,
+    whatever the order of the sum); only the general ones go through ``R.T @``.
     """
-    part: PhasePartition = system.part
-    rates: dict[str, float] = {}
-    errors: dict[str, float] = {}
+    out = _Vectors(system.part)
     path = ctx.path
+    t = float(t)
+    f = path.frame(t)
     base = T_world_B.translation
     poses = leg_end_poses(model, qj, T_world_B)
-    yaw_rate = float(path.heading_rate(t))
-    zero = np.zeros(3)
     des_pts: dict[str, np.ndarray] = {}
     clear: np.ndarray | None = None  # contact clearances above the map, when needed
     # body
     if mode == "walking" and gait is not None:
-        bp, bv = gait.body_p, gait.body_v
+        (bpx, bpy), (bvx, bvy) = gait.body_p, gait.body_v
     else:
-        bp, bv = path.point(t), path.velocity(t)
-    bx, by, bz = body_quantity("x"), body_quantity("y"), body_quantity("z")
-    roll, pitch, yaw = body_quantity("roll"), body_quantity("pitch"), body_quantity("yaw")
-    rates[bx], rates[by] = float(bv[0]), float(bv[1])
-    errors[bx], errors[by] = float(bp[0] - base[0]), float(bp[1] - base[1])
-    zc = np.mean([p.translation[2] for p in poses])
-    rates[bz], errors[bz] = 0.0, float(zc + ctx.body_height - base[2])
-    rates[roll], errors[roll] = 0.0, float(-rpy[0])
-    rates[pitch], errors[pitch] = 0.0, float(-rpy[1])
-    rates[yaw] = yaw_rate
-    errors[yaw] = float(wrap_angle(path.heading(t) - rpy[2]))
-    x_p, y_p, yaw_p = path.body_pose(t)
+        bpx, bpy, bvx, bvy = f.x, f.y, f.vx, f.vy
+    bx, by, bz, roll, pitch, yaw = _BODY
+    out.set(bx, float(bvx), float(bpx - base[0]))
+    out.set(by, float(bvy), float(bpy - base[1]))
+    zc = _mean([float(p.translation[2]) for p in poses])
+    out.set(bz, 0.0, float(zc + ctx.body_height - base[2]))
+    out.set(roll, 0.0, float(-rpy[0]))
+    out.set(pitch, 0.0, float(-rpy[1]))
+    out.set(yaw, f.yaw_rate, _wrap(f.heading - float(rpy[2])))
     for i, (li, T) in enumerate(zip(model.legs, poses)):
         leg = li.limb.name
-        lat = ctx.lateral[leg]
-        p = T.translation
-        R = T.rotation
-        des_pts[leg] = np.asarray(path.side_point(t, lat, ctx.longitudinal[leg]))
-        stance_leg = mode == "rolling" or gait is None or gait.swing != leg
+        lat, lon = ctx.lateral[leg], ctx.longitudinal[leg]
+        des_pts[leg] = np.array(path.side_point_xy(t, lat, lon))
         if mode == "rolling":
+            p = T.translation
+            R = T.rotation
             # rigid motion of the path frame carried to the contact point
-            r = p - np.array([x_p, y_p, p[2]])
-            v = np.array([path.velocity(t)[0] - yaw_rate * r[1],
-                          path.velocity(t)[1] + yaw_rate * r[0], 0.0])
-            gx, gy = ctx.terrain_map.gradient(p[0], p[1])
-            v[2] = gx * v[0] + gy * v[1]
+            px, py = float(p[0]), float(p[1])
+            vx = f.vx - f.yaw_rate * (py - f.y)
+            vy = f.vy + f.yaw_rate * (px - f.x)
+            gx, gy = ctx.terrain_map.gradient(px, py)
+            v = np.array([vx, vy, gx * vx + gy * vy])
             if clear is None:
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
-            e = np.array([0.0, 0.0, -float(clear[i])])
             # heading of the rolling axis x_E towards the tangent of its side track
-            psi_track, steer = path.track(p[:2], lat, t + ctx.longitudinal[leg] / path.speed)
+            psi_track, steer = path.track(p, lat, t + lon / path.speed)
             psi_t = psi_track + math.atan(ctx.k_lat * steer)
-            xE = R[:, 0]
-            psi_E = math.atan2(xE[1], xE[0])
-            err = float(wrap_angle(psi_t - psi_E))
+            err = _wrap(psi_t - math.atan2(float(R[1, 0]), float(R[0, 0])))
             if abs(err) > math.pi / 2:  # x_E points backwards on this leg
-                err = float(wrap_angle(err + math.pi))
+                err = _wrap(err + math.pi)
             err = min(max(err, -ctx.max_heading_error), ctx.max_heading_error)
-            w = np.array([0.0, 0.0, yaw_rate])
-            ew = np.array([0.0, 0.0, err])
-            _set_leg(rates, errors, leg, R, v, e, w, ew)
-        elif stance_leg:
+            z = R[2]
+            c = -float(clear[i])
+            out.set_end(leg, R.T @ v, (z[0] * c, z[1] * c, z[2] * c),
+                        (z[0] * f.yaw_rate, z[1] * f.yaw_rate, z[2] * f.yaw_rate),
+                        (z[0] * err, z[1] * err, z[2] * err))
+        elif gait is None or gait.swing != leg:
             # a stance foot does not move; the gap of its contact (a wheel's lowest disc
             # point, a point foot's origin) above the map is fed back so that the four-foot
             # phases stay consistent (otherwise the rigid robot rocks onto one support
             # triangle and the gap opens when a foot of that triangle lifts)
             if clear is None:
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
-            e = np.array([0.0, 0.0, -float(clear[i])])
-            _set_leg(rates, errors, leg, R, zero, e, zero, zero)
-        elif gait is not None and gait.foot_p is not None and gait.foot_v is not None:
-            _set_leg(rates, errors, leg, R, gait.foot_v, gait.foot_p - p, zero, zero)
+            z = T.rotation[2]
+            c = -float(clear[i])
+            out.set_end(leg, _ZERO, (z[0] * c, z[1] * c, z[2] * c), _ZERO, _ZERO)
+        elif gait.foot_p is not None and gait.foot_v is not None:
+            R = T.rotation
+            out.set_end(leg, R.T @ gait.foot_v, R.T @ (gait.foot_p - T.translation), _ZERO,
+                        _ZERO)
     if ctx.arm_tasks:
         tc = t if t_clock is None else t_clock
         for li, T in zip(model.arms, arm_end_poses(model, qj, T_world_B)):
@@ -208,8 +261,5 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             comp = np.concatenate([target.velocity, target.angular_velocity])
             err = np.concatenate([e, ew])
             for k, c in enumerate(END_COMPONENTS):  # world-aligned (hybrid_qp.partition)
-                rates[end_quantity(li.limb.name, c)] = float(comp[k])
-                errors[end_quantity(li.limb.name, c)] = float(err[k])
-    Y_rate = part.vector(rates, "Y")
-    E = part.vector(errors, "Y")
-    return Y_rate, E, des_pts
+                out.set(end_quantity(li.limb.name, c), float(comp[k]), float(err[k]))
+    return out.rate, out.error, des_pts
