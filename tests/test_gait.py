@@ -18,6 +18,7 @@ from hybrid_qp.sim.gait import (
     support_plane_attitude,
     wave_order,
 )
+from hybrid_qp.sim.gait import _plane_slopes as plane_slopes
 from hybrid_qp.sim.path import CirclePath
 from hybrid_qp.sim.scenario import parse_scenario
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
@@ -247,6 +248,21 @@ def test_support_plane_attitude_of_a_tilted_plane():
     r2, p2 = support_plane_attitude(pts, math.pi / 2)
     assert p2 == pytest.approx(-math.atan(slope_y))
     assert r2 == pytest.approx(math.atan(-slope_x * math.cos(p2)))
+
+
+def test_support_plane_slopes_equal_least_squares():
+    """The closed-form slopes against numpy's least squares (random supports, collinear)."""
+    rng = np.random.default_rng(4)
+    for m in (3, 4, 6):
+        for _ in range(200):
+            P = np.column_stack([rng.normal(0.0, 0.4, m) + 2.0, rng.normal(0.0, 0.4, m) - 1.0,
+                                 rng.normal(0.0, 0.1, m)])
+            M = np.column_stack([P[:, 0], P[:, 1], np.ones(m)])
+            (a, b, _), *_ = np.linalg.lstsq(M, P[:, 2], rcond=None)
+            np.testing.assert_allclose(plane_slopes(P), (a, b), rtol=0, atol=1e-10)
+    line = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [3.0, 3.0, 3.0]])
+    np.testing.assert_allclose(plane_slopes(line), (0.5, 0.5))  # minimum norm
+    assert plane_slopes(line[:2]) == pytest.approx((0.5, 0.5))
 
 
 def test_mode_switch_hysteresis_and_cycle_end():

@@ -427,3 +427,41 @@ def test_piecewise_paths_from_config_and_back(tmp_path):
         PolylinePath([[0, 0], [1, 0], [1, 1]], fillet_radius=-1.0)
     with pytest.raises(ScenarioError, match="speed"):
         LinePath(speed=float("nan"))
+
+
+@pytest.mark.parametrize("circle", [CirclePath(), CirclePath((1.0, -2.0), 3.0, 100.0, 0.3, -1)])
+def test_circle_scalar_forms_are_bit_identical(circle):
+    """frame / side_point_xy / progress_time / track at one time: the array methods' bits."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        t = float(rng.uniform(-500.0, 1000.0))
+        lat, lon = float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-0.5, 0.5))
+        ta = np.asarray(t)
+        f = circle.frame(t)
+        assert (f.x, f.y) == tuple(circle.point(ta))
+        assert f.heading == float(circle.heading(ta))
+        assert (f.tx, f.ty) == tuple(circle.tangent(ta))
+        assert (f.lx, f.ly) == tuple(circle.left(ta))
+        assert (f.vx, f.vy) == tuple(circle.velocity(ta))
+        assert f.yaw_rate == float(circle.heading_rate(ta))
+        side = circle.closest_point(circle.offset_point(ta, lat, lon), lat)
+        assert circle.side_point_xy(t, lat, lon) == tuple(side)
+        assert np.array_equal(circle.side_point(t, lat, lon), side)
+        q = circle.point(ta) + rng.normal(0.0, 0.3, 2)
+        rel = q - np.asarray(circle.center)
+        d = float(wrap_angle(math.atan2(rel[1], rel[0]) - float(circle.angle(t + 3.0))))
+        assert circle.progress_time(q, t + 3.0) == (t + 3.0) + d / circle.angular_rate
+        dist = float(np.hypot(*rel))
+        tang = circle.direction * np.array([-rel[1], rel[0]]) / dist
+        assert circle.track(q, lat, t) == (math.atan2(tang[1], tang[0]),
+                                           circle.direction * (dist - circle.side_radius(lat)))
+
+
+def test_piecewise_frame_is_the_array_methods():
+    p = FigureEightPath()
+    for t in (0.0, 13.7, 250.0):
+        f = p.frame(t)
+        assert (f.x, f.y, f.heading, f.vx, f.vy, f.yaw_rate) == (
+            *map(float, p.point(t)), float(p.heading(t)), *map(float, p.velocity(t)),
+            float(p.heading_rate(t)))
+        assert p.side_point_xy(t, 0.3, 0.2) == tuple(map(float, p.side_point(t, 0.3, 0.2)))

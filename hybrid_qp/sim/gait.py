@@ -225,6 +225,16 @@ def default_com_shift(feet_xy: dict[str, np.ndarray], order: tuple[str, ...] | l
     return float(worst)
 
 
+def _centre(points: list[np.ndarray]) -> np.ndarray:
+    """(2,) mean of the points' (x, y): ``np.mean(axis=0)``'s sums (in order, for fewer
+    than 8 points) in floats."""
+    if len(points) >= 8:
+        return np.mean([np.asarray(p, dtype=float)[:2] for p in points], axis=0)
+    n = len(points)
+    return np.array([sum(float(p[0]) for p in points) / n,
+                     sum(float(p[1]) for p in points) / n])
+
+
 @dataclass(frozen=True)
 class SwitchConfig:
     """Mode switching (defaults: the scenario file's ``[switching]`` table's).
@@ -403,9 +413,8 @@ class CrawlGait:
         ``com_shift`` (times the waiting boost) of the way to the centroid of the others;
         less the CoM offset (``cfg.com_offset``, turned by the body yaw of the last
         :meth:`at` call) when there is one."""
-        xy = {k: np.asarray(v, dtype=float)[:2] for k, v in feet_W.items()}
-        c_all = np.mean([xy[k] for k in self.cfg.order], axis=0)
-        c_support = np.mean([xy[k] for k in self.cfg.order if k != leg], axis=0)
+        c_all = _centre([feet_W[k] for k in self.cfg.order])
+        c_support = _centre([feet_W[k] for k in self.cfg.order if k != leg])
         target = c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
         if self.cfg.com_offset != (0.0, 0.0):  # put the CoM there, not the body origin
             c, s = math.cos(self._yaw), math.sin(self._yaw)
