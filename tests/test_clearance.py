@@ -44,12 +44,10 @@ def test_disc_pass_vm_equals_compiled() -> None:
     """The SX virtual machine (no compiler) gives the compiled pass's bits."""
     rng = np.random.default_rng(7)
     fn = cl.disc_pass_function(3)
-    compiled = cl._disc_pass(3)
+    compiled = cl.compile_function(fn, "disc pass (test)")
     for _ in range(50):
         args = [rng.normal(size=(3, 3)), rng.normal(size=3) * 0.3, rng.normal(size=3) * 0.3,
                 rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), rng.uniform(0.05, 0.2, 3),
                 np.ones(1)]
-        vm = [np.array(v) for v in fn(*args)]
-        out = [v.copy() for v in compiled(*args)]
-        for a, b in zip(vm, out):
-            assert np.array_equal(a.reshape(b.shape), b)
+        for a, b in zip(fn(*args), compiled(*args)):
+            assert np.array_equal(np.array(a), np.array(b))

@@ -35,7 +35,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -128,23 +127,30 @@ def arm_task_errors(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3,
     return poses, ep, er
 
 
-_SLOTS: dict[int, tuple[PhasePartition, dict[str, int]]] = {}
+@dataclass(frozen=True)
+class _Slots:
+    """Where each quantity of a partition sits in its ``Y`` vector
+    (:meth:`PhasePartition.vector`): by name, and the six ``<leg>.end.*`` of each leg (-1:
+    not in ``Y``)."""
+
+    index: dict[str, int]
+    end: dict[str, tuple[int, ...]]
+    size: int
 
 
-def _slots(part: PhasePartition) -> dict[str, int]:
-    """{quantity name: its index in ``part``'s ``Y`` vector} (:meth:`PhasePartition.vector`)."""
+_SLOTS: dict[int, tuple[PhasePartition, _Slots]] = {}
+
+
+def _slots(part: PhasePartition, legs: Sequence[str]) -> _Slots:
     hit = _SLOTS.get(id(part))
-    if hit is None or hit[0] is not part:
+    if hit is None or hit[0] is not part or not set(legs) <= hit[1].end.keys():
         if len(_SLOTS) > 256:
             _SLOTS.clear()
-        hit = _SLOTS[id(part)] = (part, {part.names[i]: k for k, i in enumerate(part.Y)})
+        index = {part.names[i]: k for k, i in enumerate(part.Y)}
+        end = {leg: tuple(index.get(end_quantity(leg, c), -1) for c in END_COMPONENTS)
+               for leg in legs}
+        hit = _SLOTS[id(part)] = (part, _Slots(index, end, len(part.Y)))
     return hit[1]
-
-
-@lru_cache(maxsize=None)
-def _end_names(leg: str) -> tuple[str, ...]:
-    """The six ``<leg>.end.*`` quantity names, END_COMPONENTS order."""
-    return tuple(end_quantity(leg, c) for c in END_COMPONENTS)
 
 
 _BODY = tuple(body_quantity(c) for c in ("x", "y", "z", "roll", "pitch", "yaw"))
@@ -153,13 +159,13 @@ _BODY = tuple(body_quantity(c) for c in ("x", "y", "z", "roll", "pitch", "yaw"))
 class _Vectors:
     """``Y_rate`` and ``E`` of one partition, filled by quantity name (others stay 0)."""
 
-    def __init__(self, part: PhasePartition) -> None:
-        self.slots = _slots(part)
-        self.rate = np.zeros(len(part.Y))
-        self.error = np.zeros(len(part.Y))
+    def __init__(self, part: PhasePartition, legs: Sequence[str]) -> None:
+        self.slots = _slots(part, legs)
+        self.rate = [0.0] * self.slots.size
+        self.error = [0.0] * self.slots.size
 
     def set(self, name: str, rate: float, error: float) -> None:
-        k = self.slots.get(name)
+        k = self.slots.index.get(name)
         if k is not None:
             self.rate[k] = rate
             self.error[k] = error
@@ -167,8 +173,13 @@ class _Vectors:
     def set_end(self, leg: str, v: Sequence[float], e: Sequence[float],
                 w: Sequence[float], ew: Sequence[float]) -> None:
         """A leg end's (v, w) rates and errors, each (3,) in E_i axes."""
-        for name, a, b in zip(_end_names(leg), (*v, *w), (*e, *ew)):
-            self.set(name, float(a), float(b))
+        for k, a, b in zip(self.slots.end[leg], (*v, *w), (*e, *ew)):
+            if k >= 0:
+                self.rate[k] = a
+                self.error[k] = b
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array(self.rate, dtype=float), np.array(self.error, dtype=float)
 
 
 def _mean(values: list[float]) -> float:
@@ -188,7 +199,8 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     A world vector ``(0, 0, z)`` is ``z R[2, :]`` in E_i axes exactly (``R^T`` times it,
     whatever the order of the sum); only the general ones go through ``R.T @``.
     """
-    out = _Vectors(system.part)
+    names = [li.limb.name for li in model.legs]
+    out = _Vectors(system.part, names)
     path = ctx.path
     t = float(t)
     f = path.frame(t)
@@ -209,13 +221,13 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     out.set(roll, 0.0, float(-rpy[0]))
     out.set(pitch, 0.0, float(-rpy[1]))
     out.set(yaw, f.yaw_rate, _wrap(f.heading - float(rpy[2])))
-    for i, (li, T) in enumerate(zip(model.legs, poses)):
-        leg = li.limb.name
+    for i, (leg, T) in enumerate(zip(names, poses)):
         lat, lon = ctx.lateral[leg], ctx.longitudinal[leg]
         des_pts[leg] = np.array(path.side_point_xy(t, lat, lon))
         if mode == "rolling":
             p = T.translation
             R = T.rotation
+            (r00, _, _), (r10, _, _), z = R.tolist()
             # rigid motion of the path frame carried to the contact point
             px, py = float(p[0]), float(p[1])
             vx = f.vx - f.yaw_rate * (py - f.y)
@@ -227,11 +239,10 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             # heading of the rolling axis x_E towards the tangent of its side track
             psi_track, steer = path.track(p, lat, t + lon / path.speed)
             psi_t = psi_track + math.atan(ctx.k_lat * steer)
-            err = _wrap(psi_t - math.atan2(float(R[1, 0]), float(R[0, 0])))
+            err = _wrap(psi_t - math.atan2(r10, r00))
             if abs(err) > math.pi / 2:  # x_E points backwards on this leg
                 err = _wrap(err + math.pi)
             err = min(max(err, -ctx.max_heading_error), ctx.max_heading_error)
-            z = R[2]
             c = -float(clear[i])
             out.set_end(leg, R.T @ v, (z[0] * c, z[1] * c, z[2] * c),
                         (z[0] * f.yaw_rate, z[1] * f.yaw_rate, z[2] * f.yaw_rate),
@@ -243,7 +254,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             # triangle and the gap opens when a foot of that triangle lifts)
             if clear is None:
                 clear = leg_clearance(model, ctx.terrain_map, qj, T_world_B).clearance
-            z = T.rotation[2]
+            z = T.rotation[2].tolist()
             c = -float(clear[i])
             out.set_end(leg, _ZERO, (z[0] * c, z[1] * c, z[2] * c), _ZERO, _ZERO)
         elif gait.foot_p is not None and gait.foot_v is not None:
@@ -262,4 +273,5 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             err = np.concatenate([e, ew])
             for k, c in enumerate(END_COMPONENTS):  # world-aligned (hybrid_qp.partition)
                 out.set(end_quantity(li.limb.name, c), float(comp[k]), float(err[k]))
-    return out.rate, out.error, des_pts
+    Y_rate, E = out.arrays()
+    return Y_rate, E, des_pts

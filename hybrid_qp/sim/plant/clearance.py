@@ -32,9 +32,9 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from hybrid_qp.engine.compiled import Buffered, compile_function
+from hybrid_qp.engine.compiled import compile_function
 from hybrid_qp.robot.model import KinematicsModel
-from hybrid_qp.sim.plant.contact import NORMAL_TOL
+from hybrid_qp.sim.plant.contact import E3, NORMAL_TOL
 from hybrid_qp.sim.terrain import Terrain
 
 __all__ = ["Clearance", "CLEARANCE_ITER", "disc_lowest_points", "disc_pass_function",
@@ -94,15 +94,56 @@ def disc_pass_function(k: int) -> ca.Function:
                        ["nn", "change", "c"])
 
 
-_PASSES: dict[int, Buffered] = {}
-_ONE = np.ones(1)
+class _DiscPass:
+    """The compiled pass of ``k`` discs (:func:`disc_pass_function`) on buffers of its own:
+    the discs are written in once per fixed point, each pass's gradients straight from the
+    terrain query, the normals fed back in place (column-major ``(k, 3)`` views)."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.fn = compile_function(disc_pass_function(k), f"disc lowest points ({k} discs)")
+        fn = self.fn
+        self._in = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
+        self._out = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        for i, a in enumerate(self._out):
+            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
+        n, self.gx, self.gy, o, a, self.radii, one = self._in
+        one[0] = 1.0
+        self.n, self.hubs, self.axles = (v.reshape((k, 3), order="F") for v in (n, o, a))
+        self.nn, self.change, self.c = self._out
+
+    def lowest_points(self, terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
+                      radii: np.ndarray) -> np.ndarray:
+        """:func:`disc_lowest_points` of these ``k`` discs."""
+        k = self.k
+        self.hubs[:] = hubs
+        self.axles[:] = axles
+        self.radii[:] = radii
+        self.n[:] = E3
+        self.gx[:] = 0.0
+        self.gy[:] = 0.0
+        self._eval()  # zero gradients: normals e_z, the first rim points
+        c = self.c.copy()
+        for it in range(CLEARANCE_ITER):
+            self.gx[:], self.gy[:] = terrain.gradient(c[:k], c[k:2 * k])
+            self._eval()
+            if self.change[0] < NORMAL_TOL or it == CLEARANCE_ITER - 1:
+                break
+            self._in[0][:] = self.nn
+            c = self.c.copy()  # the next pass overwrites its outputs
+        return c.reshape((k, 3), order="F")
 
 
-def _disc_pass(k: int) -> Buffered:
+_PASSES: dict[int, _DiscPass] = {}
+
+
+def _disc_pass(k: int) -> _DiscPass:
     fn = _PASSES.get(k)
     if fn is None:
-        fn = _PASSES[k] = Buffered(compile_function(disc_pass_function(k),
-                                                    f"disc lowest points ({k} discs)"))
+        fn = _PASSES[k] = _DiscPass(k)
     return fn
 
 
@@ -110,20 +151,9 @@ def disc_lowest_points(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
                        radii: np.ndarray) -> np.ndarray:
     """(k, 3) lowest points of discs (module docstring) with hubs (k, 3), unit axles (k, 3)
     and radii (k,) [m], started from ``e_z`` (:func:`.contact.disc_fixed_point`)."""
-    k = len(hubs)
-    step = _disc_pass(k)
-    zero = np.zeros(k)
-    n = np.zeros((k, 3))
-    n[:, 2] = 1.0
-    # the first rim points: the pass from zero gradients, whose normals are e_z
-    c = step(n, zero, zero, hubs, axles, radii, _ONE)[2].copy()
-    for it in range(CLEARANCE_ITER):
-        gx, gy = terrain.gradient(c[:, 0], c[:, 1])
-        n, change, c_next = step(n, gx, gy)  # n: read into the input buffer before the pass
-        if change[0, 0] < NORMAL_TOL or it == CLEARANCE_ITER - 1:
-            return c
-        c = c_next.copy()  # the next pass overwrites its outputs
-    return c
+    return _disc_pass(len(hubs)).lowest_points(terrain, np.asarray(hubs, dtype=float),
+                                               np.asarray(axles, dtype=float),
+                                               np.asarray(radii, dtype=float))
 
 
 @dataclass(frozen=True)
