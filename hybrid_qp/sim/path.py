@@ -53,7 +53,7 @@ import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, overload, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -84,15 +84,16 @@ MAX_TURN = math.radians(170.0)
 FloatOrArray = float | NDArray[np.float64]
 
 
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: ArrayLike) -> FloatOrArray: ...
 def wrap_angle(a: ArrayLike) -> FloatOrArray:
-    """Wrap angles [rad] to ``[-pi, pi)``."""
+    """Wrap angles [rad] to ``[-pi, pi)`` (a float: the same operations in ``math``)."""
+    if type(a) is float:
+        return (a + math.pi) % (2.0 * math.pi) - math.pi
     w = (np.asarray(a, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
     return float(w) if w.ndim == 0 else w
-
-
-def _wrap(a: float) -> float:
-    """:func:`wrap_angle` of one float (the same operations)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class PathFrame(NamedTuple):
@@ -254,7 +255,7 @@ class CirclePath:
         v = self.speed
         cx, cy = self.center
         f = PathFrame(cx + self.radius * ux, cy + self.radius * uy,
-                      _wrap(a + self.direction * math.pi / 2.0), tx, ty, -d * ux, -d * uy,
+                      wrap_angle(a + self.direction * math.pi / 2.0), tx, ty, -d * ux, -d * uy,
                       v * tx, v * ty, self.angular_rate)
         object.__setattr__(self, "_last_frame", (t, f))  # frozen: not a field, not compared
         return f
@@ -291,7 +292,7 @@ class CirclePath:
             point = _points(np.asarray(point, dtype=float)[:2], "progress_time")
         a = math.atan2(float(point[1]) - self.center[1], float(point[0]) - self.center[0])
         t0 = float(t_near)
-        d = _wrap(a - (self.start_angle + self.angular_rate * t0))
+        d = wrap_angle(a - (self.start_angle + self.angular_rate * t0))
         return t0 + d / self.angular_rate
 
     def arc_length(self, t: ArrayLike, lateral_offset: float = 0.0) -> FloatOrArray:

@@ -49,14 +49,14 @@ from hybrid_qp.partition import (
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.arm_task import ArmTask
 from hybrid_qp.sim.gait import GaitPhase
-from hybrid_qp.sim.path import Path, _wrap
+from hybrid_qp.sim.path import Path, wrap_angle
 from hybrid_qp.sim.plant.clearance import leg_clearance
 from hybrid_qp.sim.terrain import Terrain
 
-_ZERO = (0.0, 0.0, 0.0)
-
 __all__ = ["ReferenceContext", "leg_end_poses", "arm_end_poses", "arm_task_errors",
            "build_reference"]
+
+_ZERO = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -220,7 +220,7 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
     out.set(bz, 0.0, float(zc + ctx.body_height - base[2]))
     out.set(roll, 0.0, float(-rpy[0]))
     out.set(pitch, 0.0, float(-rpy[1]))
-    out.set(yaw, f.yaw_rate, _wrap(f.heading - float(rpy[2])))
+    out.set(yaw, f.yaw_rate, wrap_angle(f.heading - float(rpy[2])))
     for i, (leg, T) in enumerate(zip(names, poses)):
         lat, lon = ctx.lateral[leg], ctx.longitudinal[leg]
         des_pts[leg] = np.array(path.side_point_xy(t, lat, lon))
@@ -239,9 +239,9 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
             # heading of the rolling axis x_E towards the tangent of its side track
             psi_track, steer = path.track(p, lat, t + lon / path.speed)
             psi_t = psi_track + math.atan(ctx.k_lat * steer)
-            err = _wrap(psi_t - math.atan2(r10, r00))
+            err = wrap_angle(psi_t - math.atan2(r10, r00))
             if abs(err) > math.pi / 2:  # x_E points backwards on this leg
-                err = _wrap(err + math.pi)
+                err = wrap_angle(err + math.pi)
             err = min(max(err, -ctx.max_heading_error), ctx.max_heading_error)
             c = -float(clear[i])
             out.set_end(leg, R.T @ v, (z[0] * c, z[1] * c, z[2] * c),
@@ -269,9 +269,9 @@ def build_reference(model: KinematicsModel, system: PartitionedSystem, ctx: Refe
                 continue
             target = task.target(tc)
             e, ew = target.errors(T)
-            comp = np.concatenate([target.velocity, target.angular_velocity])
-            err = np.concatenate([e, ew])
-            for k, c in enumerate(END_COMPONENTS):  # world-aligned (hybrid_qp.partition)
-                out.set(end_quantity(li.limb.name, c), float(comp[k]), float(err[k]))
+            twist = np.concatenate([target.velocity, target.angular_velocity])
+            pose_err = np.concatenate([e, ew])
+            for k, comp in enumerate(END_COMPONENTS):  # world-aligned (hybrid_qp.partition)
+                out.set(end_quantity(li.limb.name, comp), float(twist[k]), float(pose_err[k]))
     Y_rate, E = out.arrays()
     return Y_rate, E, des_pts
