@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybrid_qp.sim.swing import PEAK, highest_under, plan_swing
+from hybrid_qp.sim.swing import PEAK, SwingTrajectory, highest_under, plan_swing, smooth_step
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
 
 KW = dict(clearance=0.04, lift=0.03, extent=0.0, peak_speed=0.25, min_duration=0.4,
@@ -77,3 +77,41 @@ def test_the_planned_foot_never_dips_below_the_terrain(bumps, step, extent):
     for tau in np.linspace(0.0, tr.duration, 400):
         p, _ = tr.at(tau)
         assert p[2] >= float(terrain.height(p[0], p[1])) - 1e-9
+
+
+def _numpy_at(tr: SwingTrajectory, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """The swing's position and velocity with elementwise numpy (the arithmetic of
+    ``SwingTrajectory.at`` in arrays)."""
+    T_up, T_ac, T_dn = tr.durations
+    p0, p1 = tr.p0, tr.p1
+    p, v = np.empty(3), np.zeros(3)
+    if tau < T_up:
+        S, dS = smooth_step(tau / T_up)
+        p[:2], p[2], v[2] = p0[:2], p0[2] + S * (tr.z_top - p0[2]), dS * (tr.z_top - p0[2]) / T_up
+    elif tau < T_up + T_ac:
+        S, dS = smooth_step((tau - T_up) / T_ac)
+        p[:2], p[2] = p0[:2] + S * (p1[:2] - p0[:2]), tr.z_top
+        v[:2] = dS * (p1[:2] - p0[:2]) / T_ac
+    elif tau < T_up + T_ac + T_dn:
+        S, dS = smooth_step((tau - T_up - T_ac) / T_dn)
+        p[:2], p[2] = p1[:2], tr.z_top + S * (p1[2] - tr.z_top)
+        v[2] = dS * (p1[2] - tr.z_top) / T_dn
+    else:
+        extra = (tau - tr.duration) * tr.descent_speed
+        p[:2] = p1[:2]
+        if extra < tr.max_descent:
+            p[2], v[2] = p1[2] - extra, -tr.descent_speed
+        else:
+            p[2] = p1[2] - tr.max_descent
+    return p, v
+
+
+def test_swing_at_in_floats_is_the_numpy_arithmetic():
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        tr = SwingTrajectory(rng.normal(size=3), rng.normal(size=3), float(rng.uniform(0.1, 0.5)),
+                             tuple(float(d) for d in rng.uniform(0.05, 0.5, 3)),
+                             float(rng.uniform(0.0, 0.1)), float(rng.uniform(0.0, 0.1)))
+        tau = float(rng.uniform(-0.1, 2.0))
+        for a, b in zip(tr.at(tau), _numpy_at(tr, tau)):
+            assert np.array_equal(a, b)

@@ -78,35 +78,28 @@ class SwingTrajectory:
         return self.duration + self.max_descent / self.descent_speed
 
     def at(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
-        """Foot position (3,) [m] and velocity (3,) [m/s] in W at ``tau`` [s] after lift-off."""
+        """Foot position (3,) [m] and velocity (3,) [m/s] in W at ``tau`` [s] after lift-off
+        (in floats: the same operations as elementwise numpy)."""
         T_up, T_ac, T_dn = self.durations
-        p0, p1 = self.p0, self.p1
-        p = np.empty(3)
-        v = np.zeros(3)
+        (x0, y0, z0), (x1, y1, z1) = self.p0.tolist(), self.p1.tolist()
+        top = self.z_top
         if tau < T_up:
             S, dS = smooth_step(tau / T_up)
-            p[:2] = p0[:2]
-            p[2] = p0[2] + S * (self.z_top - p0[2])
-            v[2] = dS * (self.z_top - p0[2]) / T_up
+            p, v = (x0, y0, z0 + S * (top - z0)), (0.0, 0.0, dS * (top - z0) / T_up)
         elif tau < T_up + T_ac:
             S, dS = smooth_step((tau - T_up) / T_ac)
-            p[:2] = p0[:2] + S * (p1[:2] - p0[:2])
-            p[2] = self.z_top
-            v[:2] = dS * (p1[:2] - p0[:2]) / T_ac
+            p = (x0 + S * (x1 - x0), y0 + S * (y1 - y0), top)
+            v = (dS * (x1 - x0) / T_ac, dS * (y1 - y0) / T_ac, 0.0)
         elif tau < T_up + T_ac + T_dn:
             S, dS = smooth_step((tau - T_up - T_ac) / T_dn)
-            p[:2] = p1[:2]
-            p[2] = self.z_top + S * (p1[2] - self.z_top)
-            v[2] = dS * (p1[2] - self.z_top) / T_dn
+            p, v = (x1, y1, top + S * (z1 - top)), (0.0, 0.0, dS * (z1 - top) / T_dn)
         else:  # past the planned end: keep going down until contact (or max_descent)
             extra = (tau - self.duration) * self.descent_speed
-            p[:2] = p1[:2]
             if extra < self.max_descent:
-                p[2] = p1[2] - extra
-                v[2] = -self.descent_speed
+                p, v = (x1, y1, z1 - extra), (0.0, 0.0, -self.descent_speed)
             else:
-                p[2] = p1[2] - self.max_descent
-        return p, v
+                p, v = (x1, y1, z1 - self.max_descent), (0.0, 0.0, 0.0)
+        return np.array(p), np.array(v)
 
 
 def highest_under(terrain: Terrain, p0: np.ndarray, p1: np.ndarray, extent: float) -> float:
