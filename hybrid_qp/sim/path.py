@@ -26,6 +26,10 @@ Conventions (owned here):
   centres lie ``separation`` either side of ``center`` along ``axis_heading``, joined by the
   two tangent lines that cross at ``center`` (lines and arcs: exact arc length, constant
   speed); ``separation = radius`` gives two touching circles.
+* :meth:`Path.frame` gives the path frame at one time as floats (:class:`PathFrame`: point,
+  heading, tangent, left, velocity, yaw rate) and :meth:`Path.side_point_xy` one side point:
+  the per-step reference's queries. The circle answers them in closed form with ``math``
+  (the operations of its array methods, hence their values to the bit).
 * A point's **progress** (:meth:`Path.progress_time`) is the path time of the foot of its
   normal on the path: closed form on the circle; on the piecewise paths the nearest foot
   within :data:`PROJECT_WINDOW` of arc length of an estimate (so that near the crossing of
