@@ -110,9 +110,9 @@ class _DiscPass:
             self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, a in enumerate(self._out):
             self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        n, self.gx, self.gy, o, a, self.radii, one = self._in
+        self.n, self.gx, self.gy, o, a, self.radii, one = self._in
         one[0] = 1.0
-        self.n, self.hubs, self.axles = (v.reshape((k, 3), order="F") for v in (n, o, a))
+        self.hubs, self.axles = (v.reshape((k, 3), order="F") for v in (o, a))
         self.nn, self.change, self.c = self._out
 
     def lowest_points(self, terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
@@ -122,7 +122,7 @@ class _DiscPass:
         self.hubs[:] = hubs
         self.axles[:] = axles
         self.radii[:] = radii
-        self.n[:] = E3
+        self.n.reshape((k, 3), order="F")[:] = E3
         self.gx[:] = 0.0
         self.gy[:] = 0.0
         self._eval()  # zero gradients: normals e_z, the first rim points
@@ -132,7 +132,7 @@ class _DiscPass:
             self._eval()
             if self.change[0] < NORMAL_TOL or it == CLEARANCE_ITER - 1:
                 break
-            self._in[0][:] = self.nn
+            self.n[:] = self.nn
             c = self.c.copy()  # the next pass overwrites its outputs
         return c.reshape((k, 3), order="F")
 
