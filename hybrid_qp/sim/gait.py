@@ -79,17 +79,40 @@ def support_plane_attitude(points_W: np.ndarray, yaw: float) -> tuple[float, flo
 
     The plane ``z = a x + b y + c`` is expressed in the heading frame of yaw ``yaw``: pitch is
     the slope along the heading (nose up positive for ``R = Rz Ry Rx``: pitch = -atan(slope)),
-    roll the slope across it.
+    roll the slope across it. The slopes ``(a, b)`` solve the normal equations in centred
+    coordinates (2 x 2, closed form); points that leave them (nearly) singular (collinear,
+    fewer than three) take numpy's minimum-norm least squares.
     """
     P = np.asarray(points_W, dtype=float)
-    M = np.column_stack([P[:, 0], P[:, 1], np.ones(len(P))])
-    (a, b, _), *_ = np.linalg.lstsq(M, P[:, 2], rcond=None)
+    a, b = _plane_slopes(P)
     cy, sy = math.cos(yaw), math.sin(yaw)
     slope_fwd = a * cy + b * sy
     slope_left = -a * sy + b * cy
     pitch = -math.atan(slope_fwd)
     roll = math.atan(slope_left * math.cos(pitch))
     return roll, pitch
+
+
+def _plane_slopes(P: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` of the least-squares plane ``z = a x + b y + c`` through ``P`` (m, 3)."""
+    xs, ys, zs = P[:, 0].tolist(), P[:, 1].tolist(), P[:, 2].tolist()
+    m = len(xs)
+    if m >= 3:
+        xm, ym, zm = sum(xs) / m, sum(ys) / m, sum(zs) / m
+        sxx = sxy = syy = sxz = syz = 0.0
+        for x, y, z in zip(xs, ys, zs):
+            dx, dy, dz = x - xm, y - ym, z - zm
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+            sxz += dx * dz
+            syz += dy * dz
+        det = sxx * syy - sxy * sxy
+        if det > 1e-12 * sxx * syy:
+            return (syy * sxz - sxy * syz) / det, (sxx * syz - sxy * sxz) / det
+    M = np.column_stack([P[:, 0], P[:, 1], np.ones(m)])
+    (a, b, _), *_ = np.linalg.lstsq(M, P[:, 2], rcond=None)
+    return float(a), float(b)
 
 
 @dataclass(frozen=True)
@@ -200,6 +223,16 @@ def default_com_shift(feet_xy: dict[str, np.ndarray], order: tuple[str, ...] | l
                 lo = mid
         worst = max(worst, hi)
     return float(worst)
+
+
+def _centre(points: list[np.ndarray]) -> np.ndarray:
+    """(2,) mean of the points' (x, y): ``np.mean(axis=0)``'s sums (in order, for fewer
+    than 8 points) in floats."""
+    if len(points) >= 8:
+        return np.mean([np.asarray(p, dtype=float)[:2] for p in points], axis=0)
+    n = len(points)
+    return np.array([sum(float(p[0]) for p in points) / n,
+                     sum(float(p[1]) for p in points) / n])
 
 
 @dataclass(frozen=True)
@@ -380,9 +413,8 @@ class CrawlGait:
         ``com_shift`` (times the waiting boost) of the way to the centroid of the others;
         less the CoM offset (``cfg.com_offset``, turned by the body yaw of the last
         :meth:`at` call) when there is one."""
-        xy = {k: np.asarray(v, dtype=float)[:2] for k, v in feet_W.items()}
-        c_all = np.mean([xy[k] for k in self.cfg.order], axis=0)
-        c_support = np.mean([xy[k] for k in self.cfg.order if k != leg], axis=0)
+        c_all = _centre([feet_W[k] for k in self.cfg.order])
+        c_support = _centre([feet_W[k] for k in self.cfg.order if k != leg])
         target = c_all + self.cfg.com_shift * self._boost * (c_support - c_all)
         if self.cfg.com_offset != (0.0, 0.0):  # put the CoM there, not the body origin
             c, s = math.cos(self._yaw), math.sin(self._yaw)
