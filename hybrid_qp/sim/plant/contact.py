@@ -69,6 +69,7 @@ point): a foot or disc above the ground stays lifted until it touches.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,7 @@ from hybrid_qp.robot.model import KinematicsModel, LimbIndex
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.state import MODES, PlantState
 from hybrid_qp.sim.terrain import Terrain, surface_normal
+from hybrid_qp.sim.terrain.base import ScalarGradient
 
 __all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "disc_fixed_point", "tangent_bases"]
 
@@ -139,7 +141,13 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
     for hubs ``o`` (k, 3), unit axles ``a`` (k, 3) and radii ``r`` (k,) [m]; stops when the
     normal changes by less than :data:`NORMAL_TOL` (``converged``), else after
     ``iterations`` passes. ``c`` is the last pass's point, ``n`` the normal evaluated there.
+    A terrain with :meth:`~hybrid_qp.sim.terrain.TerrainBase.local_gradients` is queried
+    per point on floats (:func:`_disc_fixed_point_floats`, the same roundings).
     """
+    local = getattr(terrain, "local_gradients", None)
+    grads = local(hubs[:, 0], hubs[:, 1], radii) if local is not None else None
+    if grads is not None:
+        return _disc_fixed_point_floats(grads, hubs, axles, radii, n0, iterations)
     n = n0
     c = hubs
     for _ in range(iterations):
@@ -150,6 +158,43 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
         if same:
             return c, n, True
     return c, n, False
+
+
+def _disc_fixed_point_floats(grads: list[ScalarGradient], hubs: np.ndarray, axles: np.ndarray,
+                             radii: np.ndarray, n0: np.ndarray, iterations: int
+                             ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`disc_fixed_point` on Python floats, with per-disc terrain gradients ``grads``
+    valid within each disc's radius of its hub (a rim point is that close).
+
+    Every operation is the array path's, in its order: ``einsum`` sums a contiguous row's
+    three products as ``(x0 + x2) + x1`` and a strided one's in order (``axles`` is often a
+    column view of rotations), :func:`~hybrid_qp.sim.terrain.surface_normal` divides each
+    component by ``sqrt((1 + gx^2) + gy^2)``.
+    """
+    paired = axles.strides[1] == axles.itemsize
+    O, A, r = hubs.tolist(), axles.tolist(), radii.tolist()
+    N = n0.tolist()
+    C = O
+    done = False
+    for _ in range(iterations):
+        C, NN = [], []
+        done = True
+        for (o0, o1, o2), (a0, a1, a2), rj, (m0, m1, m2), grad in zip(O, A, r, N, grads):
+            d = (m0 * a0 + m2 * a2) + m1 * a1 if paired else (m0 * a0 + m1 * a1) + m2 * a2
+            p0, p1, p2 = m0 - d * a0, m1 - d * a1, m2 - d * a2
+            f = rj / math.sqrt((p0 * p0 + p2 * p2) + p1 * p1)
+            c = (o0 - f * p0, o1 - f * p1, o2 - f * p2)
+            gx, gy = grad(c[0], c[1])
+            q = math.sqrt(1.0 + gx * gx + gy * gy)
+            nn = (-gx / q, -gy / q, 1.0 / q)
+            done = done and abs(nn[0] - m0) < NORMAL_TOL and abs(nn[1] - m1) < NORMAL_TOL \
+                and abs(nn[2] - m2) < NORMAL_TOL
+            C.append(c)
+            NN.append(nn)
+        N = NN
+        if done:
+            break
+    return np.array(C, dtype=float).reshape(-1, 3), np.array(N, dtype=float).reshape(-1, 3), done
 
 
 def _rim_point(hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,

@@ -16,13 +16,14 @@ Conventions (owned here, followed by every terrain of the package):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["FloatOrArray", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "Terrain", "TerrainBase",
-           "as_output", "as_xy", "surface_normal"]
+__all__ = ["FloatOrArray", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "ScalarGradient", "Terrain",
+           "TerrainBase", "as_output", "as_xy", "surface_normal", "zero_gradient"]
 
 MAX_TERRAIN_HEIGHT = 10.0
 """Largest ``|height|`` [m] of a grid sample or a base height (a robot walks, not climbs)."""
@@ -30,6 +31,8 @@ MAX_TERRAIN_EXTENT = 1e4
 """Largest ``|x|``, ``|y|`` [m] of a terrain coordinate, and largest terrain length."""
 
 FloatOrArray = float | NDArray[np.float64]
+ScalarGradient = Callable[[float, float], tuple[float, float]]
+"""``(x, y) -> (dh/dx, dh/dy)`` on Python floats (:meth:`TerrainBase.local_gradients`)."""
 
 
 @runtime_checkable
@@ -83,6 +86,11 @@ def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
     return n
 
 
+def zero_gradient(x: float, y: float) -> tuple[float, float]:
+    """The :data:`ScalarGradient` of a flat stretch: ``(0, 0)``."""
+    return 0.0, 0.0
+
+
 class TerrainBase(ABC):
     """Base class: subclasses give height and gradient; the normal follows."""
 
@@ -98,3 +106,12 @@ class TerrainBase(ABC):
         """Upward unit surface normal in W: (3,) for scalars, (..., 3) for arrays."""
         gx, gy = self.gradient(x, y)
         return surface_normal(gx, gy)
+
+    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
+                        reach: NDArray[np.float64]) -> list[ScalarGradient] | None:
+        """Per point ``j`` of (k,) ``x, y`` [m], a gradient on Python floats valid within
+        ``reach[j]`` [m] (horizontally) of it and rounding exactly as :meth:`gradient` does
+        on arrays (a hot path's per-point queries without numpy's per-call cost), or
+        ``None`` when the terrain has none (the default): the caller then queries
+        :meth:`gradient` on arrays."""
+        return None

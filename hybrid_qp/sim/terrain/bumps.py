@@ -17,7 +17,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybrid_qp.exceptions import TerrainError
-from hybrid_qp.sim.terrain.base import FloatOrArray, TerrainBase, as_output, as_xy
+from hybrid_qp.sim.terrain.base import (
+    FloatOrArray,
+    ScalarGradient,
+    TerrainBase,
+    as_output,
+    as_xy,
+    zero_gradient,
+)
 from hybrid_qp.sim.terrain.checks import arg_error, is_real
 
 __all__ = ["BUMP_SLOPE_FACTOR", "MAX_BUMP_HEIGHT", "MAX_BUMP_RADIUS", "MIN_BUMP_RADIUS", "Bump",
@@ -33,6 +40,7 @@ BUMP_SLOPE_FACTOR = 96.0 / (25.0 * math.sqrt(5.0))
 """``max |grad h| = BUMP_SLOPE_FACTOR * |H| / R`` for a triweight bump (about 1.717)."""
 
 _CHUNK = 1 << 20  # max (points x bumps) evaluated at once
+_PAIRWISE = 8  # numpy sums 8 or more terms pairwise, fewer ones in order
 
 
 @dataclass(frozen=True)
@@ -96,6 +104,11 @@ class BumpTerrain(TerrainBase):
         self._h = np.array([b.height for b in self.bumps], dtype=float)
         self._inv_r2 = np.array([1.0 / b.radius**2 for b in self.bumps], dtype=float)
         self._scalar_data = [(b.x, b.y, b.height, 1.0 / b.radius**2) for b in self.bumps]
+        self._radius = np.array([b.radius for b in self.bumps], dtype=float)
+        # (x, y, -6 H, 1/R^2): the gradient's per-bump constants, -6 H as the array path
+        # rounds it
+        self._grad_data = [(b.x, b.y, float(m), ir2) for b, m, ir2 in
+                           zip(self.bumps, -6.0 * self._h, self._inv_r2.tolist())]
 
     def __repr__(self) -> str:
         return f"BumpTerrain({len(self.bumps)} bumps, base={self.base})"
@@ -127,6 +140,26 @@ class BumpTerrain(TerrainBase):
             w = 1.0 - (dx * dx + dy * dy) * ir2
             if w > 0.0:
                 out.append((dx, dy, w, H, ir2))
+        return out
+
+    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
+                        reach: NDArray[np.float64]) -> list[ScalarGradient] | None:
+        """Per point, the gradient over the bumps whose support may come within ``reach[j]``
+        of ``(x[j], y[j])`` (see :meth:`TerrainBase.local_gradients`): the other bumps add
+        only zeros there. ``None`` when three or more bumps are near a point in a field of
+        eight or more (the array path's pairwise sum could then round differently)."""
+        if not self.bumps:
+            return [zero_gradient] * len(x)
+        dx = x[:, None] - self._cx
+        dy = y[:, None] - self._cy
+        lim = (self._radius + reach[:, None]) * (1.0 + 1e-9) + 1e-9
+        close = (dx * dx + dy * dy < lim * lim).tolist()
+        out: list[ScalarGradient] = []
+        for row in close:
+            near = [d for d, c in zip(self._grad_data, row) if c]
+            if len(near) > 2 and len(self.bumps) >= _PAIRWISE:
+                return None
+            out.append(_bump_gradient(near) if near else zero_gradient)
         return out
 
     def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
@@ -178,3 +211,21 @@ class BumpTerrain(TerrainBase):
             gy[sl] = (c * dy).sum(axis=1)
         return as_output(gx.reshape(xa.shape), scalar), as_output(gy.reshape(xa.shape), scalar)
 
+
+
+def _bump_gradient(near: list[tuple[float, float, float, float]]) -> ScalarGradient:
+    """The gradient of the bumps ``near`` (``(x, y, -6 H, 1/R^2)`` each, in bump order) on
+    floats: the array path's arithmetic, term by term and summed in the same order."""
+
+    def gradient(px: float, py: float) -> tuple[float, float]:
+        sx = sy = 0.0
+        for cx, cy, m6h, ir2 in near:
+            dx, dy = px - cx, py - cy
+            w = 1.0 - (dx * dx + dy * dy) * ir2
+            if w > 0.0:
+                c = m6h * w * w * ir2
+                sx += c * dx
+                sy += c * dy
+        return sx, sy
+
+    return gradient

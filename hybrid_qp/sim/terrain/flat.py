@@ -8,14 +8,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hybrid_qp.sim.terrain.base import (
     MAX_TERRAIN_HEIGHT,
     FloatOrArray,
+    ScalarGradient,
     TerrainBase,
     as_output,
     as_xy,
+    zero_gradient,
 )
 from hybrid_qp.sim.terrain.registry import TerrainTable
 
@@ -40,6 +42,12 @@ class FlatTerrain(TerrainBase):
         xa, _, scalar = as_xy(x, y)
         z = np.zeros(xa.shape)
         return as_output(z, scalar), as_output(z.copy(), scalar)
+
+    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
+                        reach: NDArray[np.float64]) -> list[ScalarGradient]:
+        """The zero gradient at every point (see :meth:`TerrainBase.local_gradients`)."""
+        return [zero_gradient] * len(x)
+
 
 
 def flat_from_table(table: TerrainTable) -> FlatTerrain:
