@@ -7,14 +7,26 @@ import numpy as np
 
 __all__ = ["convex_hull", "cross3", "skew"]
 
+_FLOAT_ROWS = 48  # cross3 computes up to this many input numbers on Python floats
+
+
+def _cross_floats(a: list[float], b: list[float]) -> list[float]:
+    (a0, a1, a2), (b0, b1, b2) = a, b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` for (3,) or broadcastable (..., 3) arrays, same result as ``np.cross``."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    if a.ndim == 1 and b.ndim == 1:
-        return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                         a[0] * b[1] - a[1] * b[0]])
+    if a.ndim == 1 and b.ndim == 1:  # on Python floats: the same roundings, no numpy calls
+        return np.array(_cross_floats(a.tolist(), b.tolist()))
+    if a.ndim == b.ndim == 2 and a.size + b.size <= _FLOAT_ROWS \
+            and (len(a) == len(b) or 1 in (len(a), len(b))) and len(a) and len(b):
+        A, B = a.tolist(), b.tolist()  # a few rows: floats too
+        m = max(len(A), len(B))
+        return np.array([_cross_floats(A[min(i, len(A) - 1)], B[min(i, len(B) - 1)])
+                         for i in range(m)])
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
