@@ -81,7 +81,7 @@ from hybrid_qp.robot.model import KinematicsModel, LimbIndex
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.state import MODES, PlantState
 from hybrid_qp.sim.terrain import Terrain, surface_normal
-from hybrid_qp.sim.terrain.base import ScalarGradient
+from hybrid_qp.sim.terrain.base import LocalTerrain
 
 __all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "disc_fixed_point", "tangent_bases"]
 
@@ -141,13 +141,11 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
     for hubs ``o`` (k, 3), unit axles ``a`` (k, 3) and radii ``r`` (k,) [m]; stops when the
     normal changes by less than :data:`NORMAL_TOL` (``converged``), else after
     ``iterations`` passes. ``c`` is the last pass's point, ``n`` the normal evaluated there.
-    A terrain with :meth:`~hybrid_qp.sim.terrain.TerrainBase.local_gradients` is queried
-    per point on floats (:func:`_disc_fixed_point_floats`, the same roundings).
     """
-    local = getattr(terrain, "local_gradients", None)
-    grads = local(hubs[:, 0], hubs[:, 1], radii) if local is not None else None
-    if grads is not None:
-        return _disc_fixed_point_floats(grads, hubs, axles, radii, n0, iterations)
+    fast = _FloatDiscs.make(terrain, hubs, axles, radii, n0)
+    done = None if fast is None else fast.fixed_point(iterations)
+    if fast is not None and done is not None:
+        return fast.points(), fast.normals(), done
     n = n0
     c = hubs
     for _ in range(iterations):
@@ -160,41 +158,78 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
     return c, n, False
 
 
-def _disc_fixed_point_floats(grads: list[ScalarGradient], hubs: np.ndarray, axles: np.ndarray,
-                             radii: np.ndarray, n0: np.ndarray, iterations: int
-                             ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """:func:`disc_fixed_point` on Python floats, with per-disc terrain gradients ``grads``
-    valid within each disc's radius of its hub (a rim point is that close).
+class _FloatDiscs:
+    """:func:`disc_fixed_point` on Python floats, for a terrain with a
+    :meth:`~hybrid_qp.sim.terrain.TerrainBase.local` view within each disc's radius of its
+    hub (a rim point is that close).
 
     Every operation is the array path's, in its order: ``einsum`` sums a contiguous row's
     three products as ``(x0 + x2) + x1`` and a strided one's in order (``axles`` is often a
     column view of rotations), :func:`~hybrid_qp.sim.terrain.surface_normal` divides each
-    component by ``sqrt((1 + gx^2) + gy^2)``.
+    component by ``sqrt((1 + gx^2) + gy^2)``. A degenerate disc (``n`` along its axle) is
+    left to the array path.
     """
-    paired = axles.strides[1] == axles.itemsize
-    O, A, r = hubs.tolist(), axles.tolist(), radii.tolist()
-    N = n0.tolist()
-    C = O
-    done = False
-    for _ in range(iterations):
-        C, NN = [], []
-        done = True
-        for (o0, o1, o2), (a0, a1, a2), rj, (m0, m1, m2), grad in zip(O, A, r, N, grads):
-            d = (m0 * a0 + m2 * a2) + m1 * a1 if paired else (m0 * a0 + m1 * a1) + m2 * a2
+
+    def __init__(self, local: LocalTerrain, hubs: np.ndarray, axles: np.ndarray,
+                 radii: np.ndarray, n0: np.ndarray) -> None:
+        self.local = local
+        self.paired = axles.strides[1] == axles.itemsize
+        self.O, self.A, self.r = hubs.tolist(), axles.tolist(), radii.tolist()
+        self.N: list[list[float]] | list[tuple[float, float, float]] = n0.tolist()
+        self.C: list[tuple[float, float, float]] = []
+
+    @staticmethod
+    def make(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
+             n0: np.ndarray) -> _FloatDiscs | None:
+        """The float evaluation, or None (no local view, non-finite inputs, no discs)."""
+        view = getattr(terrain, "local", None)
+        if view is None or not len(hubs) or not (np.isfinite(hubs).all()
+                                                 and np.isfinite(axles).all()
+                                                 and np.isfinite(n0).all()):
+            return None
+        local = view(hubs[:, 0], hubs[:, 1], radii)
+        return None if local is None else _FloatDiscs(local, hubs, axles, radii, n0)
+
+    def rim(self) -> bool:
+        """``C`` = each disc's rim point extremal along ``N`` (False: degenerate)."""
+        C = []
+        for (o0, o1, o2), (a0, a1, a2), rj, (m0, m1, m2) in zip(self.O, self.A, self.r,
+                                                                 self.N):
+            d = (m0 * a0 + m2 * a2) + m1 * a1 if self.paired else (m0 * a0 + m1 * a1) + m2 * a2
             p0, p1, p2 = m0 - d * a0, m1 - d * a1, m2 - d * a2
-            f = rj / math.sqrt((p0 * p0 + p2 * p2) + p1 * p1)
-            c = (o0 - f * p0, o1 - f * p1, o2 - f * p2)
-            gx, gy = grad(c[0], c[1])
-            q = math.sqrt(1.0 + gx * gx + gy * gy)
-            nn = (-gx / q, -gy / q, 1.0 / q)
-            done = done and abs(nn[0] - m0) < NORMAL_TOL and abs(nn[1] - m1) < NORMAL_TOL \
-                and abs(nn[2] - m2) < NORMAL_TOL
-            C.append(c)
-            NN.append(nn)
-        N = NN
-        if done:
-            break
-    return np.array(C, dtype=float).reshape(-1, 3), np.array(N, dtype=float).reshape(-1, 3), done
+            s = (p0 * p0 + p2 * p2) + p1 * p1
+            if not s > 0.0:
+                return False
+            f = rj / math.sqrt(s)
+            C.append((o0 - f * p0, o1 - f * p1, o2 - f * p2))
+        self.C = C
+        return True
+
+    def fixed_point(self, iterations: int) -> bool | None:
+        """Run the passes: converged (the normals), or None for a degenerate disc."""
+        grad = self.local.gradient
+        for _ in range(iterations):
+            if not self.rim():
+                return None
+            NN = []
+            done = True
+            for j, ((c0, c1, _c2), (m0, m1, m2)) in enumerate(zip(self.C, self.N)):
+                gx, gy = grad(j, c0, c1)
+                q = math.sqrt(1.0 + gx * gx + gy * gy)
+                nn = (-gx / q, -gy / q, 1.0 / q)
+                done = done and abs(nn[0] - m0) < NORMAL_TOL \
+                    and abs(nn[1] - m1) < NORMAL_TOL and abs(nn[2] - m2) < NORMAL_TOL
+                NN.append(nn)
+            self.N = NN
+            if done:
+                return True
+        return False
+
+    def points(self) -> np.ndarray:
+        return np.array(self.C, dtype=float).reshape(-1, 3)
+
+    def normals(self) -> np.ndarray:
+        return np.array(self.N, dtype=float).reshape(-1, 3)
 
 
 def _rim_point(hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
@@ -335,11 +370,19 @@ class Contacts:
         :data:`NORMAL_TOL`. ``c`` is extremal along ``n``, so the gap is stationary in the
         rim angle: a normal error ``dn`` changes it by only ``r dn^2 / 2`` (< 1e-13 m).
         """
-        c, n, converged = disc_fixed_point(self.terrain, hubs, axles, radii,
-                                           self.n_est[legs], self.contact_iter)
-        if not converged:  # the point of the last normal
-            c = _rim_point(hubs, axles, radii, n)
-        h = np.asarray(self.terrain.height(c[:, 0], c[:, 1]), dtype=float)
+        n0 = self.n_est[legs]
+        fast = _FloatDiscs.make(self.terrain, hubs, axles, radii, n0)
+        done = None if fast is None else fast.fixed_point(self.contact_iter)
+        if fast is not None and done is not None and (done or fast.rim()):
+            # (not converged: the point of the last normal)
+            c, n = fast.points(), fast.normals()
+            h = np.array(fast.local.heights(fast.C), dtype=float)
+        else:
+            c, n, converged = disc_fixed_point(self.terrain, hubs, axles, radii, n0,
+                                               self.contact_iter)
+            if not converged:  # the point of the last normal
+                c = _rim_point(hubs, axles, radii, n)
+            h = np.asarray(self.terrain.height(c[:, 0], c[:, 1]), dtype=float)
         if np.isfinite(n).all():
             self.n_est[legs] = n
         return c, n, h

@@ -16,14 +16,14 @@ Conventions (owned here, followed by every terrain of the package):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["FloatOrArray", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "ScalarGradient", "Terrain",
-           "TerrainBase", "as_output", "as_xy", "surface_normal", "zero_gradient"]
+__all__ = ["FloatOrArray", "LocalTerrain", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "Terrain",
+           "TerrainBase", "as_output", "as_xy", "surface_normal"]
 
 MAX_TERRAIN_HEIGHT = 10.0
 """Largest ``|height|`` [m] of a grid sample or a base height (a robot walks, not climbs)."""
@@ -31,8 +31,6 @@ MAX_TERRAIN_EXTENT = 1e4
 """Largest ``|x|``, ``|y|`` [m] of a terrain coordinate, and largest terrain length."""
 
 FloatOrArray = float | NDArray[np.float64]
-ScalarGradient = Callable[[float, float], tuple[float, float]]
-"""``(x, y) -> (dh/dx, dh/dy)`` on Python floats (:meth:`TerrainBase.local_gradients`)."""
 
 
 @runtime_checkable
@@ -86,9 +84,18 @@ def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
     return n
 
 
-def zero_gradient(x: float, y: float) -> tuple[float, float]:
-    """The :data:`ScalarGradient` of a flat stretch: ``(0, 0)``."""
-    return 0.0, 0.0
+class LocalTerrain(Protocol):
+    """A terrain near ``k`` given points, evaluated on Python floats
+    (:meth:`TerrainBase.local`): per-point queries of a hot path without numpy's per-call
+    cost, rounding exactly as the terrain's array methods do."""
+
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
+        """``(dh/dx, dh/dy)`` at ``(x, y)``, a point near the given point ``j``."""
+        ...
+
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        """Heights at ``points[j] = (x, y, ...)``, each near the given point ``j``."""
+        ...
 
 
 class TerrainBase(ABC):
@@ -107,11 +114,10 @@ class TerrainBase(ABC):
         gx, gy = self.gradient(x, y)
         return surface_normal(gx, gy)
 
-    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
-                        reach: NDArray[np.float64]) -> list[ScalarGradient] | None:
-        """Per point ``j`` of (k,) ``x, y`` [m], a gradient on Python floats valid within
-        ``reach[j]`` [m] (horizontally) of it and rounding exactly as :meth:`gradient` does
-        on arrays (a hot path's per-point queries without numpy's per-call cost), or
-        ``None`` when the terrain has none (the default): the caller then queries
-        :meth:`gradient` on arrays."""
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> LocalTerrain | None:
+        """The terrain within ``reach[j]`` [m] (horizontally) of each finite point ``(x[j],
+        y[j])`` [m] (k,) on Python floats, or ``None`` when it has no such view (the
+        default) or cannot round as its array methods do there: the caller then uses
+        :meth:`height` and :meth:`gradient` on arrays."""
         return None

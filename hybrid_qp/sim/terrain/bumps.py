@@ -19,11 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 from hybrid_qp.exceptions import TerrainError
 from hybrid_qp.sim.terrain.base import (
     FloatOrArray,
-    ScalarGradient,
     TerrainBase,
     as_output,
     as_xy,
-    zero_gradient,
 )
 from hybrid_qp.sim.terrain.checks import arg_error, is_real
 
@@ -105,10 +103,9 @@ class BumpTerrain(TerrainBase):
         self._inv_r2 = np.array([1.0 / b.radius**2 for b in self.bumps], dtype=float)
         self._scalar_data = [(b.x, b.y, b.height, 1.0 / b.radius**2) for b in self.bumps]
         self._radius = np.array([b.radius for b in self.bumps], dtype=float)
-        # (x, y, -6 H, 1/R^2): the gradient's per-bump constants, -6 H as the array path
-        # rounds it
-        self._grad_data = [(b.x, b.y, float(m), ir2) for b, m, ir2 in
-                           zip(self.bumps, -6.0 * self._h, self._inv_r2.tolist())]
+        # (x, y, H, -6 H, 1/R^2) per bump, rounded as the array path rounds them
+        self._local_data = [(b.x, b.y, b.height, m, ir2) for b, m, ir2 in
+                            zip(self.bumps, (-6.0 * self._h).tolist(), self._inv_r2.tolist())]
 
     def __repr__(self) -> str:
         return f"BumpTerrain({len(self.bumps)} bumps, base={self.base})"
@@ -142,25 +139,22 @@ class BumpTerrain(TerrainBase):
                 out.append((dx, dy, w, H, ir2))
         return out
 
-    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
-                        reach: NDArray[np.float64]) -> list[ScalarGradient] | None:
-        """Per point, the gradient over the bumps whose support may come within ``reach[j]``
-        of ``(x[j], y[j])`` (see :meth:`TerrainBase.local_gradients`): the other bumps add
-        only zeros there. ``None`` when three or more bumps are near a point in a field of
-        eight or more (the array path's pairwise sum could then round differently)."""
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> _LocalBumps | None:
+        """The bumps whose support may come within ``reach[j]`` of each point (see
+        :meth:`TerrainBase.local`): the others add only zeros there. ``None`` when three or
+        more bumps are near a point in a field of eight or more (the array path's pairwise
+        sum could then round differently)."""
         if not self.bumps:
-            return [zero_gradient] * len(x)
+            return _LocalBumps([[] for _ in range(len(x))], self.base)
         dx = x[:, None] - self._cx
         dy = y[:, None] - self._cy
         lim = (self._radius + reach[:, None]) * (1.0 + 1e-9) + 1e-9
-        close = (dx * dx + dy * dy < lim * lim).tolist()
-        out: list[ScalarGradient] = []
-        for row in close:
-            near = [d for d, c in zip(self._grad_data, row) if c]
-            if len(near) > 2 and len(self.bumps) >= _PAIRWISE:
-                return None
-            out.append(_bump_gradient(near) if near else zero_gradient)
-        return out
+        near = [[d for d, c in zip(self._local_data, row) if c]
+                for row in (dx * dx + dy * dy < lim * lim).tolist()]
+        if len(self.bumps) >= _PAIRWISE and any(len(nb) > 2 for nb in near):
+            return None
+        return _LocalBumps(near, self.base)
 
     def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
         if isinstance(x, (float, int, np.floating)) and isinstance(y, (float, int, np.floating)):
@@ -212,20 +206,41 @@ class BumpTerrain(TerrainBase):
         return as_output(gx.reshape(xa.shape), scalar), as_output(gy.reshape(xa.shape), scalar)
 
 
+class _LocalBumps:
+    """:class:`~hybrid_qp.sim.terrain.base.LocalTerrain` of a :class:`BumpTerrain`: per
+    point the bumps near it, ``(x, y, H, -6 H, 1/R^2)`` each in bump order. Every term is
+    the array path's arithmetic (``w = 1 - d^2/R^2``, a term where ``w > 0`` or NaN), summed
+    in the same order; ``w^3`` is numpy's power (libm's rounds differently)."""
 
-def _bump_gradient(near: list[tuple[float, float, float, float]]) -> ScalarGradient:
-    """The gradient of the bumps ``near`` (``(x, y, -6 H, 1/R^2)`` each, in bump order) on
-    floats: the array path's arithmetic, term by term and summed in the same order."""
+    def __init__(self, near: list[list[tuple[float, float, float, float, float]]],
+                 base: float) -> None:
+        self.near = near
+        self.base = base
 
-    def gradient(px: float, py: float) -> tuple[float, float]:
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
         sx = sy = 0.0
-        for cx, cy, m6h, ir2 in near:
-            dx, dy = px - cx, py - cy
+        for cx, cy, _h, m6h, ir2 in self.near[j]:
+            dx, dy = x - cx, y - cy
             w = 1.0 - (dx * dx + dy * dy) * ir2
-            if w > 0.0:
+            if not w <= 0.0:
                 c = m6h * w * w * ir2
                 sx += c * dx
                 sy += c * dy
         return sx, sy
 
-    return gradient
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        ws: list[float] = []
+        owners: list[tuple[int, float]] = []
+        for j, pt in enumerate(points):
+            x, y = pt[0], pt[1]
+            for cx, cy, h, _m, ir2 in self.near[j]:
+                dx, dy = x - cx, y - cy
+                w = 1.0 - (dx * dx + dy * dy) * ir2
+                if not w <= 0.0:
+                    ws.append(w)
+                    owners.append((j, h))
+        sums = [0.0] * len(points)
+        if ws:
+            for (j, h), w3 in zip(owners, (np.array(ws) ** 3).tolist()):
+                sums[j] += h * w3
+        return [self.base + v for v in sums]

@@ -5,6 +5,7 @@ TOML keys: ``base`` [m] (default 0), ``|base| <= MAX_TERRAIN_HEIGHT = 10`` m.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,11 +14,9 @@ from numpy.typing import ArrayLike, NDArray
 from hybrid_qp.sim.terrain.base import (
     MAX_TERRAIN_HEIGHT,
     FloatOrArray,
-    ScalarGradient,
     TerrainBase,
     as_output,
     as_xy,
-    zero_gradient,
 )
 from hybrid_qp.sim.terrain.registry import TerrainTable
 
@@ -43,11 +42,23 @@ class FlatTerrain(TerrainBase):
         z = np.zeros(xa.shape)
         return as_output(z, scalar), as_output(z.copy(), scalar)
 
-    def local_gradients(self, x: NDArray[np.float64], y: NDArray[np.float64],
-                        reach: NDArray[np.float64]) -> list[ScalarGradient]:
-        """The zero gradient at every point (see :meth:`TerrainBase.local_gradients`)."""
-        return [zero_gradient] * len(x)
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> _LocalFlat:
+        """The plane on floats (see :meth:`TerrainBase.local`)."""
+        return _LocalFlat(float(self.z0))
 
+
+@dataclass(frozen=True)
+class _LocalFlat:
+    """:class:`~hybrid_qp.sim.terrain.base.LocalTerrain` of the plane ``z = z0``."""
+
+    z0: float
+
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
+        return 0.0, 0.0
+
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        return [self.z0] * len(points)
 
 
 def flat_from_table(table: TerrainTable) -> FlatTerrain:
