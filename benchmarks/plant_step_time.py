@@ -4,7 +4,8 @@ Records, from a run of each scenario (``--formulation``, default ``paper_pinv_ge
 every call of the kinematic plant's step: the state it was given, the command, ``dt``,
 ``mode``, ``stance``, the contact model's warm starts (``Contacts.n_est``) and the step it
 returned. Then replays the calls on a fresh plant (same model and terrain), ``--rounds``
-times, and prints per scenario the median / mean / p90 step time [us] over all steps, over
+times, and prints per scenario the median / mean / p90 over the steps of each step's best
+time [us] (the least over the rounds), over all steps, over
 the rolling and over the walking steps, and the largest difference of the replayed steps
 from the recorded ones (state pose, joints, diagnostics).
 
@@ -81,7 +82,8 @@ def _difference(a: dict[str, Any], b: dict[str, Any]) -> float:
 
 def replay(scenario: str, rec: list[dict[str, Any]], rounds: int
            ) -> tuple[list[float], list[str], float, float]:
-    """Time every recorded step ``rounds`` times on a fresh plant: per-step median times [s],
+    """Time every recorded step ``rounds`` times on a fresh plant: per-step best times [s]
+    (the least of the rounds: the machine's noise only adds),
     the step modes, the largest difference from the recording and its iteration-free part
     (the difference of the state alone)."""
     sim = Simulation(load_scenario(scenario), load_formulation("paper_pinv"))
@@ -101,7 +103,7 @@ def replay(scenario: str, rec: list[dict[str, Any]], rounds: int
                               for f in ("T", "qj", "v_B"))
                 worst_state = max(worst_state, d_state)
     modes = [r["out"]["mode"] for r in rec]
-    return list(np.median(times, axis=0)), modes, worst, worst_state
+    return list(np.min(times, axis=0)), modes, worst, worst_state
 
 
 def _row(label: str, t: list[float]) -> str:
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             a.save.write_bytes(pickle.dumps(recs))
     for name, rec in recs.items():
         t, modes, worst, worst_state = replay(name, rec, a.rounds)
-        print(f"{name}: {len(rec)} plant steps, {a.rounds} rounds (median of rounds per step); "
+        print(f"{name}: {len(rec)} plant steps, best of {a.rounds} rounds per step; "
               f"max difference from the recording: state {worst_state:.3g}, "
               f"with diagnostics {worst:.3g}")
         print(_row("all", t))

@@ -7,7 +7,7 @@ import numpy as np
 
 __all__ = ["convex_hull", "cross3", "skew"]
 
-_FLOAT_ROWS = 48  # cross3 computes up to this many input numbers on Python floats
+_FLOAT_ROWS = 24  # cross3 computes up to this many input numbers on Python floats
 
 
 def _cross_floats(a: list[float], b: list[float]) -> list[float]:

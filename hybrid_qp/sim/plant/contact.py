@@ -170,12 +170,12 @@ class _FloatDiscs:
     left to the array path.
     """
 
-    def __init__(self, local: LocalTerrain, hubs: np.ndarray, axles: np.ndarray,
-                 radii: np.ndarray, n0: np.ndarray) -> None:
+    def __init__(self, local: LocalTerrain, hubs: list[list[float]], axles: list[list[float]],
+                 radii: list[float], n0: list[list[float]], paired: bool) -> None:
         self.local = local
-        self.paired = axles.strides[1] == axles.itemsize
-        self.O, self.A, self.r = hubs.tolist(), axles.tolist(), radii.tolist()
-        self.N: list[list[float]] | list[tuple[float, float, float]] = n0.tolist()
+        self.paired = paired  # axles' rows contiguous: einsum pairs x0 with x2
+        self.O, self.A, self.r = hubs, axles, radii
+        self.N: list[list[float]] | list[tuple[float, float, float]] = n0
         self.C: list[tuple[float, float, float]] = []
 
     @staticmethod
@@ -183,12 +183,15 @@ class _FloatDiscs:
              n0: np.ndarray) -> _FloatDiscs | None:
         """The float evaluation, or None (no local view, non-finite inputs, no discs)."""
         view = getattr(terrain, "local", None)
-        if view is None or not len(hubs) or not (np.isfinite(hubs).all()
-                                                 and np.isfinite(axles).all()
-                                                 and np.isfinite(n0).all()):
+        if view is None or not len(hubs):
+            return None
+        O, A, N = hubs.tolist(), axles.tolist(), n0.tolist()
+        # any inf or NaN makes the sum non-finite (so may an overflow: then the arrays)
+        if not math.isfinite(sum(map(sum, O)) + sum(map(sum, A)) + sum(map(sum, N))):
             return None
         local = view(hubs[:, 0], hubs[:, 1], radii)
-        return None if local is None else _FloatDiscs(local, hubs, axles, radii, n0)
+        return None if local is None else _FloatDiscs(local, O, A, radii.tolist(), N,
+                                                      axles.strides[1] == axles.itemsize)
 
     def rim(self) -> bool:
         """``C`` = each disc's rim point extremal along ``N`` (False: degenerate)."""
@@ -239,6 +242,12 @@ def _rim_point(hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
     return hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
 
 
+def _row_norms(a: np.ndarray) -> np.ndarray:
+    """(k,) Euclidean norms of the rows of ``a`` (k, 3): ``np.linalg.norm(a, axis=1)``'s
+    arithmetic without its argument handling."""
+    return np.sqrt((a * a).sum(axis=1))
+
+
 def tangent_bases(N: np.ndarray) -> np.ndarray:
     """(k, 2, 3) orthonormal tangent bases of the planes with unit normals ``N`` (k, 3)."""
     ref = np.zeros_like(N)
@@ -246,8 +255,11 @@ def tangent_bases(N: np.ndarray) -> np.ndarray:
     ref[use_x, 0] = 1.0
     ref[~use_x, 1] = 1.0
     t1 = ref - np.sum(ref * N, axis=1)[:, None] * N
-    t1 /= np.linalg.norm(t1, axis=1)[:, None]
-    return np.stack([t1, cross3(N, t1)], axis=1)
+    t1 /= _row_norms(t1)[:, None]
+    B = np.empty((len(N), 2, 3))
+    B[:, 0] = t1
+    B[:, 1] = cross3(N, t1)
+    return B
 
 
 class Contacts:
@@ -420,18 +432,21 @@ class Contacts:
             c, _, _ = self.disc_contacts(p[missing], R[missing, :, 2], st.radii[missing],
                                          st.legs[missing])
             P[missing] = c
-        planted = dict(zip(new, self.snapped(R[new], p[new])))
+        planted = dict(zip(new, self.snapped(R[new], p[new]))) if new else {}
         for j in new:
             P[j] = planted[j].translation
         if state.normals is not None and not missing and not new:
             N = state.normals.at[st.legs]
             if mode == "rolling":
                 pred = 2.0 * N - state.normals.before[st.legs]
-                self.n_est[st.legs] = pred / np.linalg.norm(pred, axis=1)[:, None]
+                self.n_est[st.legs] = pred / _row_norms(pred)[:, None]
         else:
             N = surface_normal(*self.terrain.gradient(P[:, 0], P[:, 1]))
-        st.M = np.zeros((st.k, 3))
-        st.M[rim] = np.einsum("kji,kj->ki", R[rim], P[rim] - p[rim])
+        if st.k and rim.all():
+            st.M = np.einsum("kji,kj->ki", R, P - p)
+        else:
+            st.M = np.zeros((st.k, 3))
+            st.M[rim] = np.einsum("kji,kj->ki", R[rim], P[rim] - p[rim])
         st.P = P
         if mode == "walking":
             st.RF = np.array([planted[j].rotation if j in planted
@@ -440,7 +455,9 @@ class Contacts:
             st.Dirs = tangent_bases(N)
         else:
             t = cross3(R[:, :, 2], N)
-            t *= (self._sign[st.legs] / np.linalg.norm(t, axis=1))[:, None]
-            st.Dirs = np.stack([t, cross3(N, t)], axis=1)
+            t *= (self._sign[st.legs] / _row_norms(t))[:, None]
+            st.Dirs = np.empty((st.k, 2, 3))
+            st.Dirs[:, 0] = t
+            st.Dirs[:, 1] = cross3(N, t)
         st.target = True
         return st.P

@@ -102,7 +102,7 @@ class BumpTerrain(TerrainBase):
         self._h = np.array([b.height for b in self.bumps], dtype=float)
         self._inv_r2 = np.array([1.0 / b.radius**2 for b in self.bumps], dtype=float)
         self._scalar_data = [(b.x, b.y, b.height, 1.0 / b.radius**2) for b in self.bumps]
-        self._radius = np.array([b.radius for b in self.bumps], dtype=float)
+        self._radius_list = [b.radius for b in self.bumps]
         # (x, y, H, -6 H, 1/R^2) per bump, rounded as the array path rounds them
         self._local_data = [(b.x, b.y, b.height, m, ir2) for b, m, ir2 in
                             zip(self.bumps, (-6.0 * self._h).tolist(), self._inv_r2.tolist())]
@@ -145,13 +145,25 @@ class BumpTerrain(TerrainBase):
         :meth:`TerrainBase.local`): the others add only zeros there. ``None`` when three or
         more bumps are near a point in a field of eight or more (the array path's pairwise
         sum could then round differently)."""
-        if not self.bumps:
-            return _LocalBumps([[] for _ in range(len(x))], self.base)
-        dx = x[:, None] - self._cx
-        dy = y[:, None] - self._cy
-        lim = (self._radius + reach[:, None]) * (1.0 + 1e-9) + 1e-9
-        near = [[d for d, c in zip(self._local_data, row) if c]
-                for row in (dx * dx + dy * dy < lim * lim).tolist()]
+        X, Y, reach_l = x.tolist(), y.tolist(), reach.tolist()
+        if not X:
+            return _LocalBumps([], self.base)
+        # bumps whose support comes near the points' bounding box, then per point
+        r_max = max(reach_l)
+        x0, x1, y0, y1 = min(X), max(X), min(Y), max(Y)
+        cand = []
+        for d, rad in zip(self._local_data, self._radius_list):
+            lim = _lim(rad, r_max)
+            if x0 - lim < d[0] < x1 + lim and y0 - lim < d[1] < y1 + lim:
+                cand.append((d, rad))
+        near: list[list[tuple[float, float, float, float, float]]] = []
+        for px, py, r in zip(X, Y, reach_l):
+            row = []
+            for d, rad in cand:
+                dx, dy, lim = px - d[0], py - d[1], _lim(rad, r)
+                if dx * dx + dy * dy < lim * lim:
+                    row.append(d)
+            near.append(row)
         if len(self.bumps) >= _PAIRWISE and any(len(nb) > 2 for nb in near):
             return None
         return _LocalBumps(near, self.base)
@@ -204,6 +216,12 @@ class BumpTerrain(TerrainBase):
             gx[sl] = (c * dx).sum(axis=1)
             gy[sl] = (c * dy).sum(axis=1)
         return as_output(gx.reshape(xa.shape), scalar), as_output(gy.reshape(xa.shape), scalar)
+
+
+def _lim(radius: float, reach: float) -> float:
+    """A distance [m] beyond which a bump of ``radius`` is 0 for all points within
+    ``reach`` of a point (a hair larger than ``radius + reach``)."""
+    return (radius + reach) * (1.0 + 1e-9) + 1e-9
 
 
 class _LocalBumps:
