@@ -93,6 +93,7 @@ class ClosureSetup:
     free_idx: np.ndarray            # qj indices of the passive unknowns (column order)
     rigid: tuple[np.ndarray, np.ndarray] | None  # contact frames in B (no passive unknowns)
     anchor: tuple[float, float, float] | None    # body (x, y, yaw) target: last 3 soft rows
+    disc: bool                      # every contact is a disc (Stance.rim all true)
 
 
 @dataclass
@@ -129,6 +130,14 @@ class ClosureSolution:
     margin: float = math.inf
 
 
+def _abs_max(a: np.ndarray) -> float:
+    """``max |a|`` of a non-empty array on floats: ``np.max(np.abs(a))`` where ``a`` is
+    finite; NaN when ``a`` has a NaN (or both infinities), non-finite as numpy's then."""
+    v = a.tolist()
+    total = sum(v)
+    return max(map(abs, v)) if total == total else math.nan
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     """(3, 3) ``[v]x``: ``[v]x w = v x w``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -152,11 +161,19 @@ class Closure:
         self.kin = kinematics
         self.contacts = contacts
         self.options = options
+        self._mu2I: dict[int, np.ndarray] = {}
+
+    def _damping(self, n: int) -> np.ndarray:
+        """(n, n) ``mu^2 I`` (made once per size; never written to)."""
+        m = self._mu2I.get(n)
+        if m is None:
+            m = self._mu2I[n] = self.options.damping ** 2 * np.eye(n)
+        return m
 
     def prepare(self, qj: np.ndarray, st: Stance, soft: tuple[bool, ...]) -> ClosureSetup:
         """Restrict the targets to the soft contacts and lay out the unknowns."""
-        si = np.flatnonzero(np.array(soft, dtype=bool)) if soft and st.target \
-            else np.zeros(0, dtype=int)
+        si = np.array([j for j, f in enumerate(soft) if f] if soft and st.target else [],
+                      dtype=int)
         ns = si.size
         foot = st.kind == "foot"
         # feet: the passive joints of the carrying (soft) feet; wheels: of every stance wheel
@@ -174,7 +191,7 @@ class Closure:
                     blocks.append((int(j), s, cols, np.ix_(rows, cols)))
                     n += cols.size
         else:
-            rank = {int(j): s for s, j in enumerate(si)}
+            rank = {j: s for s, j in enumerate(si.tolist())}
             for j in range(st.k):
                 if free[j]:
                     m = st.passive[j].size
@@ -196,7 +213,7 @@ class Closure:
                             M=sub(st.M, (3,)), P=sub(st.P, (3,)), Dirs=sub(st.Dirs, (2, 3)),
                             adv=sub(st.adv, (2,)), RF=sub(st.RF, (3, 3)), free=free,
                             blocks=blocks, wheel_blocks=wheel_blocks, n=n, free_idx=free_idx,
-                            rigid=rigid, anchor=st.anchor)
+                            rigid=rigid, anchor=st.anchor, disc=bool(st.rim.all()))
 
     def evaluate(self, T: pin.SE3, qj: np.ndarray, st: Stance, pr: ClosureSetup,
                  jac: bool) -> Residuals:
@@ -224,7 +241,7 @@ class Closure:
         ns = si.size
         wheel = st.kind == "wheel"
         rim = st.rim
-        disc = bool(rim.all())
+        disc = pr.disc
         if disc:
             point, n, h = self.contacts.disc_contacts(ps, Rs[:, :, 2], st.radii, st.legs)
         else:  # point feet, and the discs of walking legs with a wheel
@@ -340,14 +357,15 @@ class Closure:
         nc = hr.size
         K = np.zeros((n + nc, n + nc))
         rhs = np.zeros(n + nc)
-        mu2I = o.damping ** 2 * np.eye(n)
+        mu2I = self._damping(n)
+        any_frozen = False
         last_step = math.inf
         moved = 0.0
         it = 0
         while True:
             ev = self.evaluate(T, qj, st, pr, jac=True)
             g = ev.gap[hr]
-            hard_max = float(np.max(np.abs(g))) if nc else 0.0
+            hard_max = _abs_max(g) if nc else 0.0
             if not (math.isfinite(hard_max) and math.isfinite(float(ev.res @ ev.res))
                     and np.isfinite(ev.point).all()):
                 return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
@@ -357,11 +375,11 @@ class Closure:
                 return ClosureSolution(T, qj, False, True, it, hard_max, ev, soft)
             A = cast(np.ndarray, ev.A)  # a Jacobian evaluation
             C = cast(np.ndarray, ev.C)[hr]
-            if frozen.any():
+            if any_frozen:
                 A[:, frozen] = 0.0
                 C[:, frozen] = 0.0
             K[:n, :n] = A.T @ A + mu2I
-            if frozen.any():
+            if any_frozen:
                 fz = np.flatnonzero(frozen)
                 K[fz, fz] = 1.0
             K[:n, n:] = C.T
@@ -372,7 +390,7 @@ class Closure:
             if info != 0:  # singular KKT matrix (degenerate support): least squares
                 x = np.linalg.lstsq(K, rhs, rcond=None)[0]
             dx = -x[:n]
-            step = float(np.max(np.abs(dx)))
+            step = _abs_max(dx)
             if not math.isfinite(step):
                 return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
             if step <= o.step_tol and hard_max <= o.hard_tol:
@@ -389,6 +407,7 @@ class Closure:
                 hit = ql != qn
                 clamped = bool(hit.any())
                 frozen[6:] |= hit
+                any_frozen = any_frozen or clamped
             moved += step
             last_step = step
             it += 1
@@ -400,9 +419,9 @@ class Closure:
                 # reached the optimum (GN's next step would be below step_tol)
                 pred = ev.res + A @ dx
                 ev_l = self.evaluate(T, qj, st, pr, jac=False)
-                hm = float(np.max(np.abs(ev_l.gap[hr]))) if nc else 0.0
-                if hm <= o.hard_tol and (not pred.size or float(
-                        np.max(np.abs(ev_l.res - pred))) <= o.step_tol):
+                hm = _abs_max(ev_l.gap[hr]) if nc else 0.0
+                if hm <= o.hard_tol and (not pred.size
+                                         or _abs_max(ev_l.res - pred) <= o.step_tol):
                     if ev_l.normal is None:  # feet: normals of the last full evaluation
                         ev_l.normal = ev.normal
                     return ClosureSolution(T, qj, True, True, it, hm, ev_l, soft)

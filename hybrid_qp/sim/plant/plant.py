@@ -248,22 +248,24 @@ class Plant:
             v_B = np.asarray(pin.log6(state.T_world_B.actInv(sol.T)).vector) / dt
             normals = None
             if sol.ev.normal is not None:
-                at = np.tile(E3, (n, 1))
+                at = np.zeros((n, 3))
+                at[:, 2] = 1.0
                 at[st.legs] = sol.ev.normal
                 normals = ContactNormals(at, at if state.normals is None else state.normals.at)
             new_state = self._state(state.t + dt, sol.T, sol.qj, new_mode, new_stance, sol,
                                     st, v_B, (sol.qj - state.qj) / dt, normals)
             carrying = set(sol.carrying)
-            rank = np.cumsum(sol.soft) - 1
-            for j in range(st.k):
+            gap, res = sol.ev.gap.tolist(), sol.ev.res.tolist()
+            rank = -1  # of contact j among the soft ones
+            for j, i in enumerate(st.legs.tolist()):
+                rank += bool(sol.soft[j])
                 if j in carrying:
-                    height_err = max(height_err, abs(float(sol.ev.gap[j])))
+                    height_err = max(height_err, abs(gap[j]))
                     if sol.soft[j]:
-                        r0 = 2 * int(rank[j])
-                        residual = max(residual, math.hypot(sol.ev.res[r0], sol.ev.res[r0 + 1]))
+                        residual = max(residual, math.hypot(res[2 * rank], res[2 * rank + 1]))
                 else:
-                    lifted.append(self.leg_names[int(st.legs[j])])
-                    max_gap = max(max_gap, float(sol.ev.gap[j]))
+                    lifted.append(self.leg_names[i])
+                    max_gap = max(max_gap, gap[j])
         else:  # keep the previous unresolved part (body pose, passive joints)
             q_res = q_new.copy()
             q_res[self._passive_mask] = state.qj[self._passive_mask]
@@ -297,7 +299,7 @@ class Plant:
         prev_support = {i for i in range(n) if state.support[i]}
         T_guess = state.T_world_B
         if state.mode == mode:  # warm start: constant velocities
-            if np.any(state.v_B):
+            if state.v_B.any():
                 T_guess = T_guess * pin.exp6(state.v_B * dt)
             if state.qj_dot is not None:
                 st.dq_guess = state.qj_dot * dt
@@ -389,7 +391,8 @@ class Plant:
         o = self.options
         if not o.faults:
             return np.zeros(k)
-        s = np.full(k, o.wheel_slip)
+        s = np.full(k, o.wheel_slip)  # in [0, 1) (PlantOptions)
         if o.wheel_slip_noise > 0.0:
             s += o.wheel_slip_noise * self._slip_rng.standard_normal(k)
-        return np.clip(s, 0.0, 1.0)
+            s = np.clip(s, 0.0, 1.0)
+        return s

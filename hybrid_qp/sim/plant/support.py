@@ -71,8 +71,13 @@ def support_margin(points_xy: np.ndarray, com_xy: np.ndarray) -> float:
 
 def triangle_area(p: np.ndarray) -> float:
     """Area [m^2] of the triangle of the xy parts of the rows of ``p`` (3, >=2)."""
-    return 0.5 * abs((p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1])
-                     - (p[1, 1] - p[0, 1]) * (p[2, 0] - p[0, 0]))
+    a, b, c = (tuple(row[:2]) for row in np.asarray(p, dtype=float).tolist())
+    return _area(a, b, c)
+
+
+def _area(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
+    """Area [m^2] of the triangle of three xy points (floats)."""
+    return 0.5 * abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
 
 
 def candidate_triples(ref_points: np.ndarray, carried: set[int]) -> list[tuple[int, ...]]:
@@ -85,7 +90,8 @@ def candidate_triples(ref_points: np.ndarray, carried: set[int]) -> list[tuple[i
     if k <= 3:
         return [tuple(range(k))]
     triples: list[tuple[int, ...]] = list(combinations(range(k), 3))
-    areas = {tr: triangle_area(ref_points[list(tr)]) for tr in triples}
+    xy = [tuple(row) for row in ref_points[:, :2].tolist()]
+    areas = {tr: _area(xy[tr[0]], xy[tr[1]], xy[tr[2]]) for tr in triples}
     big = [tr for tr in triples if areas[tr] > 1e-6] or triples
     return sorted(big, key=lambda tr: (not set(tr) <= carried, -areas[tr]))
 
