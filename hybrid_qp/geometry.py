@@ -21,12 +21,14 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b, dtype=float)
     if a.ndim == 1 and b.ndim == 1:  # on Python floats: the same roundings, no numpy calls
         return np.array(_cross_floats(a.tolist(), b.tolist()))
-    if a.ndim == b.ndim == 2 and a.size + b.size <= _FLOAT_ROWS \
-            and (len(a) == len(b) or 1 in (len(a), len(b))) and len(a) and len(b):
-        A, B = a.tolist(), b.tolist()  # a few rows: floats too
-        m = max(len(A), len(B))
-        return np.array([_cross_floats(A[min(i, len(A) - 1)], B[min(i, len(B) - 1)])
-                         for i in range(m)])
+    if a.ndim <= 2 and b.ndim <= 2 and a.size and b.size \
+            and a.size + b.size <= _FLOAT_ROWS:  # a few rows: floats too
+        A = a.tolist() if a.ndim == 2 else [a.tolist()]
+        B = b.tolist() if b.ndim == 2 else [b.tolist()]
+        if len(A) == len(B) or 1 in (len(A), len(B)):
+            m = max(len(A), len(B))
+            return np.array([_cross_floats(A[min(i, len(A) - 1)], B[min(i, len(B) - 1)])
+                             for i in range(m)])
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]

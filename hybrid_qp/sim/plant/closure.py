@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -86,7 +86,8 @@ class ClosureSetup:
     adv: np.ndarray                 # (ns, 2)
     RF: np.ndarray                  # (ns, 3, 3)
     free: tuple[bool, ...]          # per contact: its passive joints are unknowns
-    blocks: list[tuple[int, int, np.ndarray, Any]]  # free foot: (j, s, cols, ix rows/cols)
+    blocks: list[tuple[int, int, np.ndarray, tuple[slice, slice, slice]]]  # free foot: (j, s,
+    #                                  cols, slices of its cols, tangential and rotation rows)
     wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]]  # free wheel: (j, s or -1
     #                                  when not soft, cols, spring rows)
     n: int                          # number of unknowns
@@ -178,18 +179,18 @@ class Closure:
         foot = st.kind == "foot"
         # feet: the passive joints of the carrying (soft) feet; wheels: of every stance wheel
         free = tuple(bool((soft[j] or not foot) and st.passive[j].size) for j in range(st.k))
-        blocks: list[tuple[int, int, np.ndarray, Any]] = []
+        blocks: list[tuple[int, int, np.ndarray, tuple[slice, slice, slice]]] = []
         wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]] = []
         n = 6
         ms = (5 if foot else 2) * ns if st.target else 0
         if foot:
             for s, j in enumerate(si):
                 if free[j]:
-                    cols = np.arange(n, n + st.passive[j].size)
-                    rows = np.array([2 * s, 2 * s + 1, 2 * ns + 3 * s, 2 * ns + 3 * s + 1,
-                                     2 * ns + 3 * s + 2])
-                    blocks.append((int(j), s, cols, np.ix_(rows, cols)))
-                    n += cols.size
+                    m = st.passive[j].size
+                    blocks.append((int(j), s, np.arange(n, n + m),
+                                   (slice(n, n + m), slice(2 * s, 2 * s + 2),
+                                    slice(2 * ns + 3 * s, 2 * ns + 3 * s + 3))))
+                    n += m
         else:
             rank = {j: s for s, j in enumerate(si.tolist())}
             for j in range(st.k):
@@ -312,15 +313,14 @@ class Closure:
         if pr.anchor is not None:
             A[-3:-1, :3] = R_B[:2]
             A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
-        for j, s, cols, ix in pr.blocks:
+        for j, s, _cols, (cs, ts, rs) in pr.blocks:
             # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o)
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jp = Rs[j] @ J6[:3]
             Jw = Rs[j] @ J6[3:]
-            C[j, cols] = nh[j] @ Jp + cross3(point[j] - ps[j], nh[j]) @ Jw
-            dX = X[s] - ps[j]
-            A[ix] = np.vstack([pr.Dirs[s] @ Jp + cross3(dX[None], pr.Dirs[s]) @ Jw,
-                               Jl_all[s] @ Jw])
+            C[j, cs] = nh[j] @ Jp + cross3(point[j] - ps[j], nh[j]) @ Jw
+            A[ts, cs] = pr.Dirs[s] @ Jp + cross3(X[s] - ps[j], pr.Dirs[s]) @ Jw
+            A[rs, cs] = Jl_all[s] @ Jw
         for j, s, cols, rows in pr.wheel_blocks:
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jv, Jw = Rs[j] @ J6[:3], Rs[j] @ J6[3:]
