@@ -1074,3 +1074,56 @@ def test_bad_arguments_raise_config_error(silo4_model):
         with pytest.raises(ConfigError) as exc:
             call()
         assert exc.value.field == field
+
+
+class _ArraysOnly:
+    """A terrain without a float view: disc_fixed_point takes its array path."""
+
+    def __init__(self, terrain: BumpTerrain) -> None:
+        self.terrain = terrain
+
+    def height(self, x: Any, y: Any) -> Any:
+        return self.terrain.height(x, y)
+
+    def gradient(self, x: Any, y: Any) -> Any:
+        return self.terrain.gradient(x, y)
+
+    def normal(self, x: Any, y: Any) -> Any:
+        return self.terrain.normal(x, y)
+
+
+@pytest.mark.parametrize("strided", [False, True])
+def test_disc_fixed_point_floats_equal_the_arrays(strided):
+    """The fixed point on floats (a terrain with a local view) gives the array path's
+    points, normals and convergence bit for bit, for axles given as rows or as the z
+    columns of rotations (einsum sums the two layouts in different orders)."""
+    from hybrid_qp.sim.plant.contact import disc_fixed_point
+
+    terrain = bumps()
+    ref = _ArraysOnly(terrain)
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        k = int(rng.integers(1, 5))
+        hubs = np.column_stack([rng.uniform(-0.6, 0.7, (k, 2)), rng.uniform(0.0, 0.2, k)])
+        Rs = np.array([pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3))
+                       @ pin.rpy.rpyToMatrix(math.pi / 2, 0.0, 0.0) for _ in range(k)])
+        axles = Rs[:, :, 2] if strided else np.ascontiguousarray(Rs[:, :, 2])
+        radii = rng.uniform(0.03, 0.1, k)
+        n0 = terrain.normal(hubs[:, 0], hubs[:, 1])
+        iters = int(rng.integers(1, 6))
+        c, n, done = disc_fixed_point(terrain, hubs, axles, radii, n0, iters)
+        c_ref, n_ref, done_ref = disc_fixed_point(ref, hubs, axles, radii, n0, iters)
+        assert done == done_ref
+        assert np.array_equal(c, c_ref) and np.array_equal(n, n_ref)
+
+
+@pytest.mark.parametrize("sa,sb", [((3,), (3,)), ((4, 3), (4, 3)), ((1, 3), (2, 3)),
+                                   ((3,), (2, 3)), ((4, 3), (1, 3)), ((8, 3), (8, 3)),
+                                   ((2, 4, 3), (2, 4, 3)), ((0, 3), (0, 3))])
+def test_cross3_equals_numpy(sa, sb):
+    from hybrid_qp.geometry import cross3
+
+    rng = np.random.default_rng(5)
+    a, b = rng.standard_normal(sa), rng.standard_normal(sb)
+    out = cross3(a, b)
+    assert out.shape == np.cross(a, b).shape and np.array_equal(out, np.cross(a, b))

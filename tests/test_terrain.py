@@ -913,3 +913,47 @@ def test_register_terrain_refuses_a_taken_or_empty_kind(ramp_kind):
 
     register_terrain(ramp_kind, steeper, replace=True)
     assert TERRAIN_FACTORIES[ramp_kind] is steeper
+
+
+def _local_fields() -> list[BumpTerrain]:
+    """Bump fields for the float views: few bumps (sums in order), many bumps spread out and
+    many bumps overlapping (pairwise sums: a view only where at most two are near)."""
+    rng = np.random.default_rng(7)
+    few = BumpTerrain([Bump(0.1, 0.0, 0.08, 0.3), Bump(0.35, 0.1, -0.05, 0.25),
+                       Bump(0.2, 0.25, 0.12, 0.4)], base=0.03)
+    spread = BumpTerrain([Bump(float(x), float(y), float(h), 0.3) for x, y, h in
+                          zip(np.arange(10) * 0.9, rng.uniform(-0.2, 0.2, 10),
+                              rng.uniform(-0.2, 0.2, 10))])
+    dense = BumpTerrain([Bump(float(x), float(y), 0.1, 0.3) for x, y in
+                         rng.uniform(-0.8, 0.8, (12, 2))], base=-0.01)
+    return [few, spread, dense]
+
+
+@pytest.mark.parametrize("terrain,min_views", [*zip(_local_fields(), (200, 150, 20)),
+                                               (FlatTerrain(0.2), 200)],
+                         ids=["few", "spread", "dense", "flat"])
+def test_local_view_rounds_as_the_arrays(terrain, min_views):
+    """TerrainBase.local: gradients and heights near each point bit for bit equal to the
+    array methods (the plant's disc fixed point relies on it); None only where a pairwise
+    sum could round differently."""
+    rng = np.random.default_rng(3)
+    views = 0
+    for _ in range(200):
+        k = int(rng.integers(1, 6))
+        x = rng.uniform(-0.6, 9.0, k) if isinstance(terrain, BumpTerrain) \
+            and len(terrain.bumps) == 10 else rng.uniform(-0.7, 0.7, k)
+        y = rng.uniform(-0.5, 0.5, k)
+        reach = rng.uniform(0.0, 0.2, k)
+        local = terrain.local(x, y, reach)
+        if local is None:
+            continue
+        views += 1
+        ang = rng.uniform(0.0, 2.0 * math.pi, k)
+        rad = reach * rng.uniform(0.0, 1.0, k)
+        px, py = x + rad * np.cos(ang), y + rad * np.sin(ang)
+        gx, gy = terrain.gradient(px, py)
+        for j in range(k):
+            assert local.gradient(j, float(px[j]), float(py[j])) == (gx[j], gy[j])
+        pts = np.stack([px, py], axis=1).tolist()
+        assert local.heights(pts) == terrain.height(px, py).tolist()
+    assert views >= min_views
