@@ -50,7 +50,8 @@ class PlantKinematics:
 
     def frames(self, fids: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (k, 3, 3) and origins (k, 3) of frames after :meth:`forward`."""
-        F = [self.data.oMf[f] for f in fids]
+        oMf = self.data.oMf
+        F = [oMf[f] for f in fids]
         return np.array([x.rotation for x in F]), np.array([x.translation for x in F])
 
     def com(self, T: pin.SE3, qj: np.ndarray) -> np.ndarray:
