@@ -86,8 +86,7 @@ class ClosureSetup:
     adv: np.ndarray                 # (ns, 2)
     RF: np.ndarray                  # (ns, 3, 3)
     free: tuple[bool, ...]          # per contact: its passive joints are unknowns
-    blocks: list[tuple[int, int, np.ndarray, tuple[slice, slice, slice]]]  # free foot: (j, s,
-    #                                  cols, slices of its cols, tangential and rotation rows)
+    blocks: list[FootGroup]         # the free feet, grouped by their number of unknowns
     wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]]  # free wheel: (j, s or -1
     #                                  when not soft, cols, spring rows)
     n: int                          # number of unknowns
@@ -95,6 +94,41 @@ class ClosureSetup:
     rigid: tuple[np.ndarray, np.ndarray] | None  # contact frames in B (no passive unknowns)
     anchor: tuple[float, float, float] | None    # body (x, y, yaw) target: last 3 soft rows
     disc: bool                      # every contact is a disc (Stance.rim all true)
+
+
+@dataclass
+class FootGroup:
+    """Free feet with the same number ``m`` of passive unknowns (``g`` of them), laid out
+    for one stacked evaluation of their Jacobian columns."""
+
+    js: np.ndarray                  # (g,) positions of the feet among the contacts
+    js_list: list[int]              # the same, as ints
+    ss: np.ndarray                  # (g,) their ranks among the soft contacts
+    iv: list[np.ndarray]            # per foot (m,) velocity indices of its unknowns
+    cols: np.ndarray                # (g, m) their columns
+    c_rows: np.ndarray              # (g, 1) their gap rows (= js)
+    t_rows: np.ndarray              # (g, 2, 1) their tangential rows
+    r_rows: np.ndarray              # (g, 3, 1) their orientation rows
+
+
+def _foot_groups(feet: list[tuple[int, int, np.ndarray]], st: Stance, ns: int
+                 ) -> list[FootGroup]:
+    """Group the free feet ``(j, s, cols)`` by their number of unknowns (``ns`` soft
+    contacts: the orientation rows start at ``2 ns``)."""
+    by_m: dict[int, list[tuple[int, int, np.ndarray]]] = {}
+    for f in feet:
+        by_m.setdefault(f[2].size, []).append(f)
+    out = []
+    for group in by_m.values():
+        js = [j for j, _s, _c in group]
+        ss = np.array([s for _j, s, _c in group], dtype=int)
+        out.append(FootGroup(js=np.array(js, dtype=int), js_list=js, ss=ss,
+                             iv=[st.iv[j] for j in js],
+                             cols=np.array([c for _j, _s, c in group]),
+                             c_rows=np.array(js, dtype=int)[:, None],
+                             t_rows=(2 * ss[:, None] + np.arange(2))[:, :, None],
+                             r_rows=(2 * ns + 3 * ss[:, None] + np.arange(3))[:, :, None]))
+    return out
 
 
 @dataclass
@@ -179,7 +213,7 @@ class Closure:
         foot = st.kind == "foot"
         # feet: the passive joints of the carrying (soft) feet; wheels: of every stance wheel
         free = tuple(bool((soft[j] or not foot) and st.passive[j].size) for j in range(st.k))
-        blocks: list[tuple[int, int, np.ndarray, tuple[slice, slice, slice]]] = []
+        feet: list[tuple[int, int, np.ndarray]] = []  # free foot: (j, s, its columns)
         wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]] = []
         n = 6
         ms = (5 if foot else 2) * ns if st.target else 0
@@ -187,9 +221,7 @@ class Closure:
             for s, j in enumerate(si):
                 if free[j]:
                     m = st.passive[j].size
-                    blocks.append((int(j), s, np.arange(n, n + m),
-                                   (slice(n, n + m), slice(2 * s, 2 * s + 2),
-                                    slice(2 * ns + 3 * s, 2 * ns + 3 * s + 3))))
+                    feet.append((int(j), s, np.arange(n, n + m)))
                     n += m
         else:
             rank = {j: s for s, j in enumerate(si.tolist())}
@@ -200,8 +232,9 @@ class Closure:
                                          np.arange(ms, ms + m)))
                     n += m
                     ms += m
-        free_idx = np.concatenate([st.passive[b[0]] for b in blocks + wheel_blocks]) \
-            if blocks or wheel_blocks else np.zeros(0, dtype=int)
+        free_idx = np.concatenate([st.passive[b[0]] for b in feet + wheel_blocks]) \
+            if feet or wheel_blocks else np.zeros(0, dtype=int)
+        blocks = _foot_groups(feet, st, ns)
         rigid = None
         if not blocks and not wheel_blocks:
             self.kin.forward(pin.SE3.Identity(), qj)
@@ -313,14 +346,22 @@ class Closure:
         if pr.anchor is not None:
             A[-3:-1, :3] = R_B[:2]
             A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
-        for j, s, _cols, (cs, ts, rs) in pr.blocks:
-            # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o)
-            J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
-            Jp = Rs[j] @ J6[:3]
-            Jw = Rs[j] @ J6[3:]
-            C[j, cs] = nh[j] @ Jp + cross3(point[j] - ps[j], nh[j]) @ Jw
-            A[ts, cs] = pr.Dirs[s] @ Jp + cross3(X[s] - ps[j], pr.Dirs[s]) @ Jw
-            A[rs, cs] = Jl_all[s] @ Jw
+        for g in pr.blocks:
+            # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o); the
+            # feet of a group at once (a stacked matmul rounds as each foot's own)
+            js, ss = g.js, g.ss
+            J6 = np.array([pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, iv]
+                           for j, iv in zip(g.js_list, g.iv)])
+            Rj = Rs[js]
+            Jp = np.matmul(Rj, J6[:, :3])
+            Jw = np.matmul(Rj, J6[:, 3:])
+            nj = nh[js]
+            C[g.c_rows, g.cols] = (np.matmul(nj[:, None], Jp) + np.matmul(
+                cross3(point[js] - ps[js], nj)[:, None], Jw))[:, 0]
+            Dj = pr.Dirs[ss]
+            A[g.t_rows, g.cols[:, None]] = np.matmul(Dj, Jp) + np.matmul(
+                cross3((X[ss] - ps[js])[:, None], Dj), Jw)
+            A[g.r_rows, g.cols[:, None]] = np.matmul(np.array(Jl_all)[ss], Jw)
         for j, s, cols, rows in pr.wheel_blocks:
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jv, Jw = Rs[j] @ J6[:3], Rs[j] @ J6[3:]
