@@ -327,17 +327,22 @@ class Closure:
         k = st.k
         if ns:
             dirs = np.concatenate([nh, pr.Dirs.reshape(-1, 3)]) @ R_B
-            pts = (np.concatenate([point, np.repeat(X, 2, axis=0)]) - t_B) @ R_B
+            at = np.empty((k + 2 * ns, 3))  # the contact points, then each X twice
+            at[:k] = point
+            at[k::2] = X
+            at[k + 1::2] = X
+            pts = (at - t_B) @ R_B
         else:
             dirs = nh @ R_B
             pts = (point - t_B) @ R_B
+        turn = cross3(pts, dirs)
         C = np.zeros((k, pr.n))
         A = np.zeros((pr.ms, pr.n))
         C[:, :3] = dirs[:k]
-        C[:, 3:6] = cross3(pts[:k], dirs[:k])
+        C[:, 3:6] = turn[:k]
         if ns:
             A[:2 * ns, :3] = dirs[k:]
-            A[:2 * ns, 3:6] = cross3(pts[k:], dirs[k:])
+            A[:2 * ns, 3:6] = turn[k:]
         Jl_all = []
         for s, j in enumerate(si if not wheel else ()):
             Jl = self.options.w_rot * (pin.Jlog3(Re_all[s]) @ Rs[j].T)  # d(w e)/d(omega_W)
