@@ -10,9 +10,14 @@ __all__ = ["convex_hull", "cross3", "skew"]
 _FLOAT_ROWS = 24  # cross3 computes up to this many input numbers on Python floats
 
 
-def _cross_floats(a: list[float], b: list[float]) -> list[float]:
-    (a0, a1, a2), (b0, b1, b2) = a, b
-    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+def _cross_rows(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
+    """Row-wise ``a x b`` of equally long lists of 3-lists (or one row against many)."""
+    if len(A) == 1 and len(B) > 1:
+        A = A * len(B)
+    elif len(B) == 1 and len(A) > 1:
+        B = B * len(A)
+    return [[a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+            for (a0, a1, a2), (b0, b1, b2) in zip(A, B)]
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -20,15 +25,13 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     if a.ndim == 1 and b.ndim == 1:  # on Python floats: the same roundings, no numpy calls
-        return np.array(_cross_floats(a.tolist(), b.tolist()))
+        return np.array(_cross_rows([a.tolist()], [b.tolist()])[0])
     if a.ndim <= 2 and b.ndim <= 2 and a.size and b.size \
             and a.size + b.size <= _FLOAT_ROWS:  # a few rows: floats too
         A = a.tolist() if a.ndim == 2 else [a.tolist()]
         B = b.tolist() if b.ndim == 2 else [b.tolist()]
         if len(A) == len(B) or 1 in (len(A), len(B)):
-            m = max(len(A), len(B))
-            return np.array([_cross_floats(A[min(i, len(A) - 1)], B[min(i, len(B) - 1)])
-                             for i in range(m)])
+            return np.array(_cross_rows(A, B))
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
