@@ -397,7 +397,7 @@ class Closure:
         if fi.size:
             if st.dq_guess is not None:
                 qj[fi] += st.dq_guess[fi]
-            qj[fi] = np.clip(qj[fi], lo, hi)
+            qj[fi] = np.minimum(np.maximum(qj[fi], lo), hi)  # np.clip's values, faster
         frozen = np.zeros(n, dtype=bool)
         hr = np.array(hard, dtype=int)
         nc = hr.size
@@ -448,7 +448,7 @@ class Closure:
             clamped = False
             if fi.size:
                 qn = qj[fi] + dx[6:]
-                ql = np.clip(qn, lo, hi)
+                ql = np.minimum(np.maximum(qn, lo), hi)
                 qj[fi] = ql
                 hit = ql != qn
                 clamped = bool(hit.any())

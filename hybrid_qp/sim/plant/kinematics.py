@@ -52,7 +52,10 @@ class PlantKinematics:
         """Rotations (k, 3, 3) and origins (k, 3) of frames after :meth:`forward`."""
         oMf = self.data.oMf
         F = [oMf[f] for f in fids]
-        return np.array([x.rotation for x in F]), np.array([x.translation for x in F])
+        # stacked from the transposes (Pinocchio's rotations are column-major: numpy stacks
+        # the transposed views twice as fast), then laid out C-contiguous as before
+        R = np.array([x.rotation.T for x in F]).reshape(len(F), 3, 3).transpose(0, 2, 1).copy()
+        return R, np.array([x.translation for x in F]).reshape(len(F), 3)
 
     def com(self, T: pin.SE3, qj: np.ndarray) -> np.ndarray:
         """(3,) centre of mass in W at ``(T, qj)`` [m]."""
