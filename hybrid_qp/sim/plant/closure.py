@@ -286,20 +286,19 @@ class Closure:
                     ps[rim], Rs[rim, :, 2], st.radii[rim], st.legs[rim])
         gap = point[:, 2] - h
         # the frame-fixed points at the previous contacts (M = 0: a point foot's origin)
-        X = np.einsum("kij,kj->ki", Rs[si], pr.M) + ps[si] if ns else ps[si]
+        Rsi = Rs[si]
+        X = np.einsum("kij,kj->ki", Rsi, pr.M) + ps[si] if ns else ps[si]
         res = np.empty(pr.ms)
-        Re_all = []
+        Re_all = np.zeros((0, 3, 3))  # feet: R_F^T R per soft contact
         if ns:
             r2 = np.einsum("kij,kj->ki", pr.Dirs, X - pr.P)
             if wheel:
                 r2 -= pr.adv
             res[:2 * ns] = r2.ravel()
             if not wheel:
-                wr = self.options.w_rot
-                for s, j in enumerate(si):
-                    Re = pr.RF[s].T @ Rs[j]
-                    Re_all.append(Re)
-                    res[2 * ns + 3 * s:2 * ns + 3 * s + 3] = wr * pin.log3(Re)
+                Re_all = np.matmul(pr.RF.transpose(0, 2, 1), Rsi)
+                logs = np.array([pin.log3(Re) for Re in Re_all])
+                res[2 * ns:5 * ns] = (self.options.w_rot * logs).ravel()
         w_sp = self.options.w_spring
         for j, _s, _cols, rows in pr.wheel_blocks:
             idx = st.passive[j]
@@ -343,11 +342,11 @@ class Closure:
         if ns:
             A[:2 * ns, :3] = dirs[k:]
             A[:2 * ns, 3:6] = turn[k:]
-        Jl_all = []
-        for s, j in enumerate(si if not wheel else ()):
-            Jl = self.options.w_rot * (pin.Jlog3(Re_all[s]) @ Rs[j].T)  # d(w e)/d(omega_W)
-            Jl_all.append(Jl)
-            A[2 * ns + 3 * s:2 * ns + 3 * s + 3, 3:6] = Jl @ R_B
+        Jl_all = np.zeros((0, 3, 3))  # feet: d(w e)/d(omega_W) per soft contact
+        if len(Re_all):
+            J3 = np.array([pin.Jlog3(Re) for Re in Re_all])
+            Jl_all = self.options.w_rot * np.matmul(J3, Rsi.transpose(0, 2, 1))
+            A[2 * ns:5 * ns, 3:6] = np.matmul(Jl_all, R_B).reshape(3 * ns, 3)
         if pr.anchor is not None:
             A[-3:-1, :3] = R_B[:2]
             A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
@@ -366,7 +365,7 @@ class Closure:
             Dj = pr.Dirs[ss]
             A[g.t_rows, g.cols[:, None]] = np.matmul(Dj, Jp) + np.matmul(
                 cross3((X[ss] - ps[js])[:, None], Dj), Jw)
-            A[g.r_rows, g.cols[:, None]] = np.matmul(np.array(Jl_all)[ss], Jw)
+            A[g.r_rows, g.cols[:, None]] = np.matmul(Jl_all[ss], Jw)
         for j, s, cols, rows in pr.wheel_blocks:
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jv, Jw = Rs[j] @ J6[:3], Rs[j] @ J6[3:]
