@@ -357,7 +357,7 @@ class Contacts:
         contact frames (carrier for a ``rim`` contact, else already the leg-end)."""
         out = []
         for j, i in enumerate(st.legs.tolist()):
-            F = pin.SE3(R[j].copy(), p[j].copy())
+            F = pin.SE3(R[j], p[j])  # (SE3 copies its arguments)
             out.append(F * self.end_in_carrier[i] if st.rim[j] else F)
         return out
 

@@ -366,7 +366,7 @@ class Plant:
                         fh[int(i)] = ends[j]
                         wc[int(i)] = ev.point[j].copy()
                     else:  # a point foot, snapped: h(p_x, p_y) = p_z - gap
-                        fh[int(i)] = pin.SE3(ev.R[j].copy(), ev.p[j] - float(ev.gap[j]) * E3)
+                        fh[int(i)] = pin.SE3(ev.R[j], ev.p[j] - float(ev.gap[j]) * E3)
             else:
                 for j, i in enumerate(st.legs):
                     wc[int(i)] = ev.point[j].copy()
