@@ -302,6 +302,9 @@ class Contacts:
                                                if model.joints[k].compliant_in(mode)],
                                               dtype=int) for li in self.legs]
                               for mode in MODES}
+        # their velocity indices in the Pinocchio model (shared by every Stance: read only)
+        self._compliant_iv = {mode: [kinematics.iv[p] for p in per_leg]
+                              for mode, per_leg in self.leg_compliant.items()}
         self.radius = np.array([float(li.limb.end.radius) if li.wheel is not None else 0.0
                                 for li in self.legs])
         self.wheel_idx = np.array([-1 if li.wheel is None else li.wheel for li in self.legs])
@@ -335,6 +338,7 @@ class Contacts:
         Raises:
             ConfigError: A leg without a wheel is in stance while rolling.
         """
+        idx = np.array(legs, dtype=int)
         if mode == "rolling":
             for i in legs:
                 if self.legs[i].wheel is None:
@@ -343,14 +347,13 @@ class Contacts:
                                       self.leg_names[i])
             rim = np.ones(len(legs), dtype=bool)
         else:
-            rim = self.has_rim[np.array(legs, dtype=int)]
-        fids = [self.legs[i].carrier_frame if rim[j] else self.legs[i].end_frame
-                for j, i in enumerate(legs)]
-        passive = [self.leg_compliant[mode][i] for i in legs]
-        return Stance(kind="wheel" if mode == "rolling" else "foot",
-                      legs=np.array(legs, dtype=int), fids=fids,
-                      radii=self.radius[np.array(legs, dtype=int)], passive=passive,
-                      iv=[self.kin.iv[p] for p in passive], rim=rim)
+            rim = self.has_rim[idx]
+        fids = [self.legs[i].carrier_frame if r else self.legs[i].end_frame
+                for i, r in zip(legs, rim.tolist())]
+        return Stance(kind="wheel" if mode == "rolling" else "foot", legs=idx, fids=fids,
+                      radii=self.radius[idx],
+                      passive=[self.leg_compliant[mode][i] for i in legs],
+                      iv=[self._compliant_iv[mode][i] for i in legs], rim=rim)
 
     def end_poses(self, R: np.ndarray, p: np.ndarray, st: Stance) -> list[pin.SE3]:
         """World leg-end poses of ``st``'s legs from the poses ``(R[j], p[j])`` of their
