@@ -12,7 +12,9 @@ contact point is the disc point lowest along ``n``::
 
 (a fixed point, warm-started from the last normal and iterated until ``n`` changes by less
 than 1e-6: ``c`` is extremal along ``n``, so the gap is stationary in the rim angle and a
-normal error ``dn`` moves it by only ``r dn^2 / 2``). Its **gap** is ``c_z - h(c_x, c_y)``.
+normal error ``dn`` moves it by only ``r dn^2 / 2``; on a terrain with a local view,
+:meth:`~hybrid_qp.sim.terrain.TerrainBase.local`, it is iterated on Python floats with the
+array path's roundings). Its **gap** is ``c_z - h(c_x, c_y)``.
 For the same reason the first-order change of the gap under a motion of the carrier is the
 motion of the carrier-fixed point at ``c`` along ``(-dh/dx, -dh/dy, 1)`` (sliding along the
 rim is tangent to the terrain).

@@ -8,6 +8,10 @@ Conventions (owned here, followed by every terrain of the package):
 * Inputs are floats or numpy arrays that broadcast together; a scalar input gives a
   ``float`` (a ``(3,)`` normal), an array input an array of the broadcast shape (``(..., 3)``
   normals). :func:`as_xy` and :func:`as_output` implement that rule for subclasses.
+* A hot path querying a few points at a time (the plant's wheel contacts) may ask for a
+  :class:`LocalTerrain` view near them (:meth:`TerrainBase.local`): the same heights and
+  gradients, bit for bit, on Python floats without numpy's per-call cost. A terrain without
+  one (the default) is queried on arrays.
 * Ranges of terrain input (``[terrain]`` tables and grid files): heights and base heights
   ``|h| <= MAX_TERRAIN_HEIGHT = 10`` m, horizontal coordinates and lengths ``|x| <=
   MAX_TERRAIN_EXTENT = 1e4`` m; each kind's module gives its other ranges.
