@@ -1127,3 +1127,17 @@ def test_cross3_equals_numpy(sa, sb):
     a, b = rng.standard_normal(sa), rng.standard_normal(sb)
     out = cross3(a, b)
     assert out.shape == np.cross(a, b).shape and np.array_equal(out, np.cross(a, b))
+
+
+def test_plant_step_benchmark_replays_its_recording(tmp_path, capsys):
+    """benchmarks/plant_step_time.py: a short recording, saved and replayed, reproduces
+    every recorded step exactly (the before/after check of a plant change)."""
+    from bench_scripts import bench_module
+
+    bench = bench_module("plant_step_time")
+    rec = tmp_path / "rec.pkl"
+    assert bench.main(["--scenario", "short_bump:0.3", "--rounds", "1", "--save", str(rec)]) == 0
+    assert bench.main(["--load", str(rec), "--rounds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("short_bump: 30 plant steps") == 2
+    assert out.count("max difference from the recording: state 0, with diagnostics 0") == 2
