@@ -15,11 +15,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
+from bench_scripts import bench_module
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import fsolve, minimize_scalar
 
 from hybrid_qp.exceptions import ConfigError
+from hybrid_qp.geometry import cross3
 from hybrid_qp.robot import KinematicsModel
 from hybrid_qp.sim.plant import (
     LIMIT_TOL,
@@ -29,6 +31,7 @@ from hybrid_qp.sim.plant import (
     PlantState,
     support_margin,
 )
+from hybrid_qp.sim.plant.contact import disc_fixed_point
 from hybrid_qp.sim.plant.support import candidate_triples
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
 from hybrid_qp.tolerances import RATE_TOL
@@ -1097,8 +1100,6 @@ def test_disc_fixed_point_floats_equal_the_arrays(strided):
     """The fixed point on floats (a terrain with a local view) gives the array path's
     points, normals and convergence bit for bit, for axles given as rows or as the z
     columns of rotations (einsum sums the two layouts in different orders)."""
-    from hybrid_qp.sim.plant.contact import disc_fixed_point
-
     terrain = bumps()
     ref = _ArraysOnly(terrain)
     rng = np.random.default_rng(11)
@@ -1121,8 +1122,6 @@ def test_disc_fixed_point_floats_equal_the_arrays(strided):
                                    ((3,), (2, 3)), ((4, 3), (1, 3)), ((8, 3), (8, 3)),
                                    ((2, 4, 3), (2, 4, 3)), ((0, 3), (0, 3))])
 def test_cross3_equals_numpy(sa, sb):
-    from hybrid_qp.geometry import cross3
-
     rng = np.random.default_rng(5)
     a, b = rng.standard_normal(sa), rng.standard_normal(sb)
     out = cross3(a, b)
@@ -1132,8 +1131,6 @@ def test_cross3_equals_numpy(sa, sb):
 def test_plant_step_benchmark_replays_its_recording(tmp_path, capsys):
     """benchmarks/plant_step_time.py: a short recording, saved and replayed, reproduces
     every recorded step exactly (the before/after check of a plant change)."""
-    from bench_scripts import bench_module
-
     bench = bench_module("plant_step_time")
     rec = tmp_path / "rec.pkl"
     assert bench.main(["--scenario", "short_bump:0.3", "--rounds", "1", "--save", str(rec)]) == 0
