@@ -17,12 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybrid_qp.exceptions import TerrainError
-from hybrid_qp.sim.terrain.base import (
-    FloatOrArray,
-    TerrainBase,
-    as_output,
-    as_xy,
-)
+from hybrid_qp.sim.terrain.base import FloatOrArray, TerrainBase, as_output, as_xy
 from hybrid_qp.sim.terrain.checks import arg_error, is_real
 
 __all__ = ["BUMP_SLOPE_FACTOR", "MAX_BUMP_HEIGHT", "MAX_BUMP_RADIUS", "MIN_BUMP_RADIUS", "Bump",
