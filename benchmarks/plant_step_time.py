@@ -18,6 +18,12 @@ Usage::
 
     python benchmarks/plant_step_time.py [--scenario short_bump:30 paper_circle:60]
         [--rounds 3] [--save rec.pkl | --load rec.pkl]
+
+Figures (shared 2-core machine, recordings made at 0ace81f, best of 3 rounds per step,
+median over the steps; before = 0ace81f, after = the float wheel contacts and stacked
+closure Jacobians, every replayed step bit-identical): short_bump rolling 469 -> 287 us,
+walking 826 -> 494 us; paper_circle (60 s) rolling 356 -> 250 us, walking 880 -> 530 us;
+rover_bumps (10 s, 2 rounds) 660 -> 456 us.
 """
 
 from __future__ import annotations
