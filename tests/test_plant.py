@@ -15,11 +15,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
+from bench_scripts import bench_module
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import fsolve, minimize_scalar
 
 from hybrid_qp.exceptions import ConfigError
+from hybrid_qp.geometry import cross3
 from hybrid_qp.robot import KinematicsModel
 from hybrid_qp.sim.plant import (
     LIMIT_TOL,
@@ -29,6 +31,7 @@ from hybrid_qp.sim.plant import (
     PlantState,
     support_margin,
 )
+from hybrid_qp.sim.plant.contact import disc_fixed_point
 from hybrid_qp.sim.plant.support import candidate_triples
 from hybrid_qp.sim.terrain import Bump, BumpTerrain, FlatTerrain
 from hybrid_qp.tolerances import RATE_TOL
@@ -1074,3 +1077,64 @@ def test_bad_arguments_raise_config_error(silo4_model):
         with pytest.raises(ConfigError) as exc:
             call()
         assert exc.value.field == field
+
+
+class _ArraysOnly:
+    """A terrain without a float view: disc_fixed_point takes its array path."""
+
+    def __init__(self, terrain: BumpTerrain) -> None:
+        self.terrain = terrain
+
+    def height(self, x: Any, y: Any) -> Any:
+        return self.terrain.height(x, y)
+
+    def gradient(self, x: Any, y: Any) -> Any:
+        return self.terrain.gradient(x, y)
+
+    def normal(self, x: Any, y: Any) -> Any:
+        return self.terrain.normal(x, y)
+
+
+@pytest.mark.parametrize("strided", [False, True])
+def test_disc_fixed_point_floats_equal_the_arrays(strided):
+    """The fixed point on floats (a terrain with a local view) gives the array path's
+    points, normals and convergence bit for bit, for axles given as rows or as the z
+    columns of rotations (einsum sums the two layouts in different orders)."""
+    terrain = bumps()
+    ref = _ArraysOnly(terrain)
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        k = int(rng.integers(1, 5))
+        hubs = np.column_stack([rng.uniform(-0.6, 0.7, (k, 2)), rng.uniform(0.0, 0.2, k)])
+        Rs = np.array([pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3))
+                       @ pin.rpy.rpyToMatrix(math.pi / 2, 0.0, 0.0) for _ in range(k)])
+        axles = Rs[:, :, 2] if strided else np.ascontiguousarray(Rs[:, :, 2])
+        radii = rng.uniform(0.03, 0.1, k)
+        n0 = terrain.normal(hubs[:, 0], hubs[:, 1])
+        iters = int(rng.integers(1, 6))
+        c, n, done = disc_fixed_point(terrain, hubs, axles, radii, n0, iters)
+        c_ref, n_ref, done_ref = disc_fixed_point(ref, hubs, axles, radii, n0, iters)
+        assert done == done_ref
+        assert np.array_equal(c, c_ref) and np.array_equal(n, n_ref)
+
+
+@pytest.mark.parametrize("sa,sb", [((3,), (3,)), ((4, 3), (4, 3)), ((1, 3), (2, 3)),
+                                   ((3,), (2, 3)), ((4, 3), (1, 3)), ((8, 3), (8, 3)),
+                                   ((2, 4, 3), (2, 4, 3)), ((0, 3), (0, 3))])
+def test_cross3_equals_numpy(sa, sb):
+    rng = np.random.default_rng(5)
+    a, b = rng.standard_normal(sa), rng.standard_normal(sb)
+    out = cross3(a, b)
+    assert out.shape == np.cross(a, b).shape and np.array_equal(out, np.cross(a, b))
+
+
+def test_plant_step_benchmark_replays_its_recording(tmp_path, capsys):
+    """benchmarks/plant_step_time.py: a short recording, saved and replayed, reproduces
+    every recorded step exactly (the before/after check of a plant change)."""
+    bench = bench_module("plant_step_time")
+    rec = tmp_path / "rec.pkl"
+    assert bench.main(["--scenario", "short_bump:0.3", "--rounds", "1", "--save", str(rec)]) == 0
+    assert bench.main(["--load", str(rec), "--rounds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("short_bump: 30 plant steps") == 2
+    assert out.count("max difference from the recording: state 0, with diagnostics 0") == 2

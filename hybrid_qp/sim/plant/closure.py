@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -86,13 +86,49 @@ class ClosureSetup:
     adv: np.ndarray                 # (ns, 2)
     RF: np.ndarray                  # (ns, 3, 3)
     free: tuple[bool, ...]          # per contact: its passive joints are unknowns
-    blocks: list[tuple[int, int, np.ndarray, Any]]  # free foot: (j, s, cols, ix rows/cols)
+    blocks: list[FootGroup]         # the free feet, grouped by their number of unknowns
     wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]]  # free wheel: (j, s or -1
     #                                  when not soft, cols, spring rows)
     n: int                          # number of unknowns
     free_idx: np.ndarray            # qj indices of the passive unknowns (column order)
     rigid: tuple[np.ndarray, np.ndarray] | None  # contact frames in B (no passive unknowns)
     anchor: tuple[float, float, float] | None    # body (x, y, yaw) target: last 3 soft rows
+    disc: bool                      # every contact is a disc (Stance.rim all true)
+
+
+@dataclass
+class FootGroup:
+    """Free feet with the same number ``m`` of passive unknowns (``g`` of them), laid out
+    for one stacked evaluation of their Jacobian columns."""
+
+    js: np.ndarray                  # (g,) positions of the feet among the contacts
+    js_list: list[int]              # the same, as ints
+    ss: np.ndarray                  # (g,) their ranks among the soft contacts
+    iv: list[np.ndarray]            # per foot (m,) velocity indices of its unknowns
+    cols: np.ndarray                # (g, m) their columns
+    c_rows: np.ndarray              # (g, 1) their gap rows (= js)
+    t_rows: np.ndarray              # (g, 2, 1) their tangential rows
+    r_rows: np.ndarray              # (g, 3, 1) their orientation rows
+
+
+def _foot_groups(feet: list[tuple[int, int, np.ndarray]], st: Stance, ns: int
+                 ) -> list[FootGroup]:
+    """Group the free feet ``(j, s, cols)`` by their number of unknowns (``ns`` soft
+    contacts: the orientation rows start at ``2 ns``)."""
+    by_m: dict[int, list[tuple[int, int, np.ndarray]]] = {}
+    for f in feet:
+        by_m.setdefault(f[2].size, []).append(f)
+    out = []
+    for group in by_m.values():
+        js = [j for j, _s, _c in group]
+        ss = np.array([s for _j, s, _c in group], dtype=int)
+        out.append(FootGroup(js=np.array(js, dtype=int), js_list=js, ss=ss,
+                             iv=[st.iv[j] for j in js],
+                             cols=np.array([c for _j, _s, c in group]),
+                             c_rows=np.array(js, dtype=int)[:, None],
+                             t_rows=(2 * ss[:, None] + np.arange(2))[:, :, None],
+                             r_rows=(2 * ns + 3 * ss[:, None] + np.arange(3))[:, :, None]))
+    return out
 
 
 @dataclass
@@ -129,6 +165,14 @@ class ClosureSolution:
     margin: float = math.inf
 
 
+def _abs_max(a: np.ndarray) -> float:
+    """``max |a|`` of a non-empty array on floats: ``np.max(np.abs(a))`` where ``a`` is
+    finite; NaN when ``a`` has a NaN (or both infinities), non-finite as numpy's then."""
+    v = a.tolist()
+    total = sum(v)
+    return max(map(abs, v)) if total == total else math.nan
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     """(3, 3) ``[v]x``: ``[v]x w = v x w``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -152,29 +196,35 @@ class Closure:
         self.kin = kinematics
         self.contacts = contacts
         self.options = options
+        self._mu2I: dict[int, np.ndarray] = {}
+
+    def _damping(self, n: int) -> np.ndarray:
+        """(n, n) ``mu^2 I`` (made once per size; never written to)."""
+        m = self._mu2I.get(n)
+        if m is None:
+            m = self._mu2I[n] = self.options.damping ** 2 * np.eye(n)
+        return m
 
     def prepare(self, qj: np.ndarray, st: Stance, soft: tuple[bool, ...]) -> ClosureSetup:
         """Restrict the targets to the soft contacts and lay out the unknowns."""
-        si = np.flatnonzero(np.array(soft, dtype=bool)) if soft and st.target \
-            else np.zeros(0, dtype=int)
+        si = np.array([j for j, f in enumerate(soft) if f] if soft and st.target else [],
+                      dtype=int)
         ns = si.size
         foot = st.kind == "foot"
         # feet: the passive joints of the carrying (soft) feet; wheels: of every stance wheel
         free = tuple(bool((soft[j] or not foot) and st.passive[j].size) for j in range(st.k))
-        blocks: list[tuple[int, int, np.ndarray, Any]] = []
+        feet: list[tuple[int, int, np.ndarray]] = []  # free foot: (j, s, its columns)
         wheel_blocks: list[tuple[int, int, np.ndarray, np.ndarray]] = []
         n = 6
         ms = (5 if foot else 2) * ns if st.target else 0
         if foot:
             for s, j in enumerate(si):
                 if free[j]:
-                    cols = np.arange(n, n + st.passive[j].size)
-                    rows = np.array([2 * s, 2 * s + 1, 2 * ns + 3 * s, 2 * ns + 3 * s + 1,
-                                     2 * ns + 3 * s + 2])
-                    blocks.append((int(j), s, cols, np.ix_(rows, cols)))
-                    n += cols.size
+                    m = st.passive[j].size
+                    feet.append((int(j), s, np.arange(n, n + m)))
+                    n += m
         else:
-            rank = {int(j): s for s, j in enumerate(si)}
+            rank = {j: s for s, j in enumerate(si.tolist())}
             for j in range(st.k):
                 if free[j]:
                     m = st.passive[j].size
@@ -182,8 +232,9 @@ class Closure:
                                          np.arange(ms, ms + m)))
                     n += m
                     ms += m
-        free_idx = np.concatenate([st.passive[b[0]] for b in blocks + wheel_blocks]) \
-            if blocks or wheel_blocks else np.zeros(0, dtype=int)
+        free_idx = np.concatenate([st.passive[b[0]] for b in feet + wheel_blocks]) \
+            if feet or wheel_blocks else np.zeros(0, dtype=int)
+        blocks = _foot_groups(feet, st, ns)
         rigid = None
         if not blocks and not wheel_blocks:
             self.kin.forward(pin.SE3.Identity(), qj)
@@ -196,7 +247,7 @@ class Closure:
                             M=sub(st.M, (3,)), P=sub(st.P, (3,)), Dirs=sub(st.Dirs, (2, 3)),
                             adv=sub(st.adv, (2,)), RF=sub(st.RF, (3, 3)), free=free,
                             blocks=blocks, wheel_blocks=wheel_blocks, n=n, free_idx=free_idx,
-                            rigid=rigid, anchor=st.anchor)
+                            rigid=rigid, anchor=st.anchor, disc=bool(st.rim.all()))
 
     def evaluate(self, T: pin.SE3, qj: np.ndarray, st: Stance, pr: ClosureSetup,
                  jac: bool) -> Residuals:
@@ -224,7 +275,7 @@ class Closure:
         ns = si.size
         wheel = st.kind == "wheel"
         rim = st.rim
-        disc = bool(rim.all())
+        disc = pr.disc
         if disc:
             point, n, h = self.contacts.disc_contacts(ps, Rs[:, :, 2], st.radii, st.legs)
         else:  # point feet, and the discs of walking legs with a wheel
@@ -235,20 +286,19 @@ class Closure:
                     ps[rim], Rs[rim, :, 2], st.radii[rim], st.legs[rim])
         gap = point[:, 2] - h
         # the frame-fixed points at the previous contacts (M = 0: a point foot's origin)
-        X = np.einsum("kij,kj->ki", Rs[si], pr.M) + ps[si] if ns else ps[si]
+        Rsi = Rs[si]
+        X = np.einsum("kij,kj->ki", Rsi, pr.M) + ps[si] if ns else ps[si]
         res = np.empty(pr.ms)
-        Re_all = []
+        Re_all = np.zeros((0, 3, 3))  # feet: R_F^T R per soft contact
         if ns:
             r2 = np.einsum("kij,kj->ki", pr.Dirs, X - pr.P)
             if wheel:
                 r2 -= pr.adv
             res[:2 * ns] = r2.ravel()
             if not wheel:
-                wr = self.options.w_rot
-                for s, j in enumerate(si):
-                    Re = pr.RF[s].T @ Rs[j]
-                    Re_all.append(Re)
-                    res[2 * ns + 3 * s:2 * ns + 3 * s + 3] = wr * pin.log3(Re)
+                Re_all = np.matmul(pr.RF.transpose(0, 2, 1), Rsi)
+                logs = np.array([pin.log3(Re) for Re in Re_all])
+                res[2 * ns:5 * ns] = (self.options.w_rot * logs).ravel()
         w_sp = self.options.w_spring
         for j, _s, _cols, rows in pr.wheel_blocks:
             idx = st.passive[j]
@@ -276,34 +326,46 @@ class Closure:
         k = st.k
         if ns:
             dirs = np.concatenate([nh, pr.Dirs.reshape(-1, 3)]) @ R_B
-            pts = (np.concatenate([point, np.repeat(X, 2, axis=0)]) - t_B) @ R_B
+            at = np.empty((k + 2 * ns, 3))  # the contact points, then each X twice
+            at[:k] = point
+            at[k::2] = X
+            at[k + 1::2] = X
+            pts = (at - t_B) @ R_B
         else:
             dirs = nh @ R_B
             pts = (point - t_B) @ R_B
+        turn = cross3(pts, dirs)
         C = np.zeros((k, pr.n))
         A = np.zeros((pr.ms, pr.n))
         C[:, :3] = dirs[:k]
-        C[:, 3:6] = cross3(pts[:k], dirs[:k])
+        C[:, 3:6] = turn[:k]
         if ns:
             A[:2 * ns, :3] = dirs[k:]
-            A[:2 * ns, 3:6] = cross3(pts[k:], dirs[k:])
-        Jl_all = []
-        for s, j in enumerate(si if not wheel else ()):
-            Jl = self.options.w_rot * (pin.Jlog3(Re_all[s]) @ Rs[j].T)  # d(w e)/d(omega_W)
-            Jl_all.append(Jl)
-            A[2 * ns + 3 * s:2 * ns + 3 * s + 3, 3:6] = Jl @ R_B
+            A[:2 * ns, 3:6] = turn[k:]
+        Jl_all = np.zeros((0, 3, 3))  # feet: d(w e)/d(omega_W) per soft contact
+        if len(Re_all):
+            J3 = np.array([pin.Jlog3(Re) for Re in Re_all])
+            Jl_all = self.options.w_rot * np.matmul(J3, Rsi.transpose(0, 2, 1))
+            A[2 * ns:5 * ns, 3:6] = np.matmul(Jl_all, R_B).reshape(3 * ns, 3)
         if pr.anchor is not None:
             A[-3:-1, :3] = R_B[:2]
             A[-1, 3:6] = pin.rpy.computeRpyJacobianInverse(rpy, pin.LOCAL)[2]
-        for j, s, cols, ix in pr.blocks:
-            # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o)
-            J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
-            Jp = Rs[j] @ J6[:3]
-            Jw = Rs[j] @ J6[3:]
-            C[j, cols] = nh[j] @ Jp + cross3(point[j] - ps[j], nh[j]) @ Jw
-            dX = X[s] - ps[j]
-            A[ix] = np.vstack([pr.Dirs[s] @ Jp + cross3(dX[None], pr.Dirs[s]) @ Jw,
-                               Jl_all[s] @ Jw])
+        for g in pr.blocks:
+            # the frame-fixed point x moves by Jp + w x (x - o) (a point foot: x = o); the
+            # feet of a group at once (a stacked matmul rounds as each foot's own)
+            js, ss = g.js, g.ss
+            J6 = np.array([pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, iv]
+                           for j, iv in zip(g.js_list, g.iv)])
+            Rj = Rs[js]
+            Jp = np.matmul(Rj, J6[:, :3])
+            Jw = np.matmul(Rj, J6[:, 3:])
+            nj = nh[js]
+            C[g.c_rows, g.cols] = (np.matmul(nj[:, None], Jp) + np.matmul(
+                cross3(point[js] - ps[js], nj)[:, None], Jw))[:, 0]
+            Dj = pr.Dirs[ss]
+            A[g.t_rows, g.cols[:, None]] = np.matmul(Dj, Jp) + np.matmul(
+                cross3((X[ss] - ps[js])[:, None], Dj), Jw)
+            A[g.r_rows, g.cols[:, None]] = np.matmul(Jl_all[ss], Jw)
         for j, s, cols, rows in pr.wheel_blocks:
             J6 = pin.getFrameJacobian(M, D, st.fids[j], pin.LOCAL)[:, st.iv[j]]
             Jv, Jw = Rs[j] @ J6[:3], Rs[j] @ J6[3:]
@@ -334,20 +396,21 @@ class Closure:
         if fi.size:
             if st.dq_guess is not None:
                 qj[fi] += st.dq_guess[fi]
-            qj[fi] = np.clip(qj[fi], lo, hi)
+            qj[fi] = np.minimum(np.maximum(qj[fi], lo), hi)  # np.clip's values, faster
         frozen = np.zeros(n, dtype=bool)
         hr = np.array(hard, dtype=int)
         nc = hr.size
         K = np.zeros((n + nc, n + nc))
         rhs = np.zeros(n + nc)
-        mu2I = o.damping ** 2 * np.eye(n)
+        mu2I = self._damping(n)
+        any_frozen = False
         last_step = math.inf
         moved = 0.0
         it = 0
         while True:
             ev = self.evaluate(T, qj, st, pr, jac=True)
             g = ev.gap[hr]
-            hard_max = float(np.max(np.abs(g))) if nc else 0.0
+            hard_max = _abs_max(g) if nc else 0.0
             if not (math.isfinite(hard_max) and math.isfinite(float(ev.res @ ev.res))
                     and np.isfinite(ev.point).all()):
                 return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
@@ -357,11 +420,11 @@ class Closure:
                 return ClosureSolution(T, qj, False, True, it, hard_max, ev, soft)
             A = cast(np.ndarray, ev.A)  # a Jacobian evaluation
             C = cast(np.ndarray, ev.C)[hr]
-            if frozen.any():
+            if any_frozen:
                 A[:, frozen] = 0.0
                 C[:, frozen] = 0.0
             K[:n, :n] = A.T @ A + mu2I
-            if frozen.any():
+            if any_frozen:
                 fz = np.flatnonzero(frozen)
                 K[fz, fz] = 1.0
             K[:n, n:] = C.T
@@ -372,7 +435,7 @@ class Closure:
             if info != 0:  # singular KKT matrix (degenerate support): least squares
                 x = np.linalg.lstsq(K, rhs, rcond=None)[0]
             dx = -x[:n]
-            step = float(np.max(np.abs(dx)))
+            step = _abs_max(dx)
             if not math.isfinite(step):
                 return ClosureSolution(T, qj, False, False, it, math.inf, ev, soft)
             if step <= o.step_tol and hard_max <= o.hard_tol:
@@ -384,11 +447,12 @@ class Closure:
             clamped = False
             if fi.size:
                 qn = qj[fi] + dx[6:]
-                ql = np.clip(qn, lo, hi)
+                ql = np.minimum(np.maximum(qn, lo), hi)
                 qj[fi] = ql
                 hit = ql != qn
                 clamped = bool(hit.any())
                 frozen[6:] |= hit
+                any_frozen = any_frozen or clamped
             moved += step
             last_step = step
             it += 1
@@ -400,9 +464,9 @@ class Closure:
                 # reached the optimum (GN's next step would be below step_tol)
                 pred = ev.res + A @ dx
                 ev_l = self.evaluate(T, qj, st, pr, jac=False)
-                hm = float(np.max(np.abs(ev_l.gap[hr]))) if nc else 0.0
-                if hm <= o.hard_tol and (not pred.size or float(
-                        np.max(np.abs(ev_l.res - pred))) <= o.step_tol):
+                hm = _abs_max(ev_l.gap[hr]) if nc else 0.0
+                if hm <= o.hard_tol and (not pred.size
+                                         or _abs_max(ev_l.res - pred) <= o.step_tol):
                     if ev_l.normal is None:  # feet: normals of the last full evaluation
                         ev_l.normal = ev.normal
                     return ClosureSolution(T, qj, True, True, it, hm, ev_l, soft)

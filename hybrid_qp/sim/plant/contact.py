@@ -12,7 +12,9 @@ contact point is the disc point lowest along ``n``::
 
 (a fixed point, warm-started from the last normal and iterated until ``n`` changes by less
 than 1e-6: ``c`` is extremal along ``n``, so the gap is stationary in the rim angle and a
-normal error ``dn`` moves it by only ``r dn^2 / 2``). Its **gap** is ``c_z - h(c_x, c_y)``.
+normal error ``dn`` moves it by only ``r dn^2 / 2``; on a terrain with a local view,
+:meth:`~hybrid_qp.sim.terrain.TerrainBase.local`, it is iterated on Python floats with the
+array path's roundings). Its **gap** is ``c_z - h(c_x, c_y)``.
 For the same reason the first-order change of the gap under a motion of the carrier is the
 motion of the carrier-fixed point at ``c`` along ``(-dh/dx, -dh/dy, 1)`` (sliding along the
 rim is tangent to the terrain).
@@ -69,6 +71,7 @@ point): a foot or disc above the ground stays lifted until it touches.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +83,7 @@ from hybrid_qp.robot.model import KinematicsModel, LimbIndex
 from hybrid_qp.sim.plant.kinematics import PlantKinematics
 from hybrid_qp.sim.plant.state import MODES, PlantState
 from hybrid_qp.sim.terrain import Terrain, surface_normal
+from hybrid_qp.sim.terrain.base import LocalTerrain
 
 __all__ = ["E3", "NORMAL_TOL", "Contacts", "Stance", "disc_fixed_point", "tangent_bases"]
 
@@ -140,6 +144,10 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
     normal changes by less than :data:`NORMAL_TOL` (``converged``), else after
     ``iterations`` passes. ``c`` is the last pass's point, ``n`` the normal evaluated there.
     """
+    fast = _FloatDiscs.make(terrain, hubs, axles, radii, n0)
+    done = None if fast is None else fast.fixed_point(iterations)
+    if fast is not None and done is not None:
+        return fast.points(), fast.normals(), done
     n = n0
     c = hubs
     for _ in range(iterations):
@@ -152,11 +160,94 @@ def disc_fixed_point(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radi
     return c, n, False
 
 
+class _FloatDiscs:
+    """:func:`disc_fixed_point` on Python floats, for a terrain with a
+    :meth:`~hybrid_qp.sim.terrain.TerrainBase.local` view within each disc's radius of its
+    hub (a rim point is that close).
+
+    Every operation is the array path's, in its order: ``einsum`` sums a contiguous row's
+    three products as ``(x0 + x2) + x1`` and a strided one's in order (``axles`` is often a
+    column view of rotations), :func:`~hybrid_qp.sim.terrain.surface_normal` divides each
+    component by ``sqrt((1 + gx^2) + gy^2)``. A degenerate disc (``n`` along its axle) is
+    left to the array path.
+    """
+
+    def __init__(self, local: LocalTerrain, hubs: list[list[float]], axles: list[list[float]],
+                 radii: list[float], n0: list[list[float]], paired: bool) -> None:
+        self.local = local
+        self.paired = paired  # axles' rows contiguous: einsum pairs x0 with x2
+        self.O, self.A, self.r = hubs, axles, radii
+        self.N: list[list[float]] | list[tuple[float, float, float]] = n0
+        self.C: list[tuple[float, float, float]] = []
+
+    @staticmethod
+    def make(terrain: Terrain, hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
+             n0: np.ndarray) -> _FloatDiscs | None:
+        """The float evaluation, or None (no local view, non-finite inputs, no discs)."""
+        view = getattr(terrain, "local", None)
+        if view is None or not len(hubs):
+            return None
+        O, A, N = hubs.tolist(), axles.tolist(), n0.tolist()
+        # any inf or NaN makes the sum non-finite (so may an overflow: then the arrays)
+        if not math.isfinite(sum(map(sum, O)) + sum(map(sum, A)) + sum(map(sum, N))):
+            return None
+        local = view(hubs[:, 0], hubs[:, 1], radii)
+        return None if local is None else _FloatDiscs(local, O, A, radii.tolist(), N,
+                                                      axles.strides[1] == axles.itemsize)
+
+    def rim(self) -> bool:
+        """``C`` = each disc's rim point extremal along ``N`` (False: degenerate)."""
+        C = []
+        for (o0, o1, o2), (a0, a1, a2), rj, (m0, m1, m2) in zip(self.O, self.A, self.r,
+                                                                 self.N):
+            d = (m0 * a0 + m2 * a2) + m1 * a1 if self.paired else (m0 * a0 + m1 * a1) + m2 * a2
+            p0, p1, p2 = m0 - d * a0, m1 - d * a1, m2 - d * a2
+            s = (p0 * p0 + p2 * p2) + p1 * p1
+            if not s > 0.0:
+                return False
+            f = rj / math.sqrt(s)
+            C.append((o0 - f * p0, o1 - f * p1, o2 - f * p2))
+        self.C = C
+        return True
+
+    def fixed_point(self, iterations: int) -> bool | None:
+        """Run the passes: converged (the normals), or None for a degenerate disc."""
+        grad = self.local.gradient
+        for _ in range(iterations):
+            if not self.rim():
+                return None
+            NN = []
+            done = True
+            for j, ((c0, c1, _c2), (m0, m1, m2)) in enumerate(zip(self.C, self.N)):
+                gx, gy = grad(j, c0, c1)
+                q = math.sqrt(1.0 + gx * gx + gy * gy)
+                nn = (-gx / q, -gy / q, 1.0 / q)
+                done = done and abs(nn[0] - m0) < NORMAL_TOL \
+                    and abs(nn[1] - m1) < NORMAL_TOL and abs(nn[2] - m2) < NORMAL_TOL
+                NN.append(nn)
+            self.N = NN
+            if done:
+                return True
+        return False
+
+    def points(self) -> np.ndarray:
+        return np.array(self.C, dtype=float).reshape(-1, 3)
+
+    def normals(self) -> np.ndarray:
+        return np.array(self.N, dtype=float).reshape(-1, 3)
+
+
 def _rim_point(hubs: np.ndarray, axles: np.ndarray, radii: np.ndarray,
                n: np.ndarray) -> np.ndarray:
     """``o - r unit(n - (n.a) a)``: each disc's rim point extremal along ``n``."""
     Pn = n - np.einsum("ij,ij->i", n, axles)[:, None] * axles
     return hubs - (radii / np.sqrt(np.einsum("ij,ij->i", Pn, Pn)))[:, None] * Pn
+
+
+def _row_norms(a: np.ndarray) -> np.ndarray:
+    """(k,) Euclidean norms of the rows of ``a`` (k, 3): ``np.linalg.norm(a, axis=1)``'s
+    arithmetic without its argument handling."""
+    return np.sqrt((a * a).sum(axis=1))
 
 
 def tangent_bases(N: np.ndarray) -> np.ndarray:
@@ -166,8 +257,11 @@ def tangent_bases(N: np.ndarray) -> np.ndarray:
     ref[use_x, 0] = 1.0
     ref[~use_x, 1] = 1.0
     t1 = ref - np.sum(ref * N, axis=1)[:, None] * N
-    t1 /= np.linalg.norm(t1, axis=1)[:, None]
-    return np.stack([t1, cross3(N, t1)], axis=1)
+    t1 /= _row_norms(t1)[:, None]
+    B = np.empty((len(N), 2, 3))
+    B[:, 0] = t1
+    B[:, 1] = cross3(N, t1)
+    return B
 
 
 class Contacts:
@@ -210,6 +304,9 @@ class Contacts:
                                                if model.joints[k].compliant_in(mode)],
                                               dtype=int) for li in self.legs]
                               for mode in MODES}
+        # their velocity indices in the Pinocchio model (shared by every Stance: read only)
+        self._compliant_iv = {mode: [kinematics.iv[p] for p in per_leg]
+                              for mode, per_leg in self.leg_compliant.items()}
         self.radius = np.array([float(li.limb.end.radius) if li.wheel is not None else 0.0
                                 for li in self.legs])
         self.wheel_idx = np.array([-1 if li.wheel is None else li.wheel for li in self.legs])
@@ -243,6 +340,7 @@ class Contacts:
         Raises:
             ConfigError: A leg without a wheel is in stance while rolling.
         """
+        idx = np.array(legs, dtype=int)
         if mode == "rolling":
             for i in legs:
                 if self.legs[i].wheel is None:
@@ -251,21 +349,20 @@ class Contacts:
                                       self.leg_names[i])
             rim = np.ones(len(legs), dtype=bool)
         else:
-            rim = self.has_rim[np.array(legs, dtype=int)]
-        fids = [self.legs[i].carrier_frame if rim[j] else self.legs[i].end_frame
-                for j, i in enumerate(legs)]
-        passive = [self.leg_compliant[mode][i] for i in legs]
-        return Stance(kind="wheel" if mode == "rolling" else "foot",
-                      legs=np.array(legs, dtype=int), fids=fids,
-                      radii=self.radius[np.array(legs, dtype=int)], passive=passive,
-                      iv=[self.kin.iv[p] for p in passive], rim=rim)
+            rim = self.has_rim[idx]
+        fids = [self.legs[i].carrier_frame if r else self.legs[i].end_frame
+                for i, r in zip(legs, rim.tolist())]
+        return Stance(kind="wheel" if mode == "rolling" else "foot", legs=idx, fids=fids,
+                      radii=self.radius[idx],
+                      passive=[self.leg_compliant[mode][i] for i in legs],
+                      iv=[self._compliant_iv[mode][i] for i in legs], rim=rim)
 
     def end_poses(self, R: np.ndarray, p: np.ndarray, st: Stance) -> list[pin.SE3]:
         """World leg-end poses of ``st``'s legs from the poses ``(R[j], p[j])`` of their
         contact frames (carrier for a ``rim`` contact, else already the leg-end)."""
         out = []
         for j, i in enumerate(st.legs.tolist()):
-            F = pin.SE3(R[j].copy(), p[j].copy())
+            F = pin.SE3(R[j], p[j])  # (SE3 copies its arguments)
             out.append(F * self.end_in_carrier[i] if st.rim[j] else F)
         return out
 
@@ -290,11 +387,19 @@ class Contacts:
         :data:`NORMAL_TOL`. ``c`` is extremal along ``n``, so the gap is stationary in the
         rim angle: a normal error ``dn`` changes it by only ``r dn^2 / 2`` (< 1e-13 m).
         """
-        c, n, converged = disc_fixed_point(self.terrain, hubs, axles, radii,
-                                           self.n_est[legs], self.contact_iter)
-        if not converged:  # the point of the last normal
-            c = _rim_point(hubs, axles, radii, n)
-        h = np.asarray(self.terrain.height(c[:, 0], c[:, 1]), dtype=float)
+        n0 = self.n_est[legs]
+        fast = _FloatDiscs.make(self.terrain, hubs, axles, radii, n0)
+        done = None if fast is None else fast.fixed_point(self.contact_iter)
+        if fast is not None and done is not None and (done or fast.rim()):
+            # (not converged: the point of the last normal)
+            c, n = fast.points(), fast.normals()
+            h = np.array(fast.local.heights(fast.C), dtype=float)
+        else:
+            c, n, converged = disc_fixed_point(self.terrain, hubs, axles, radii, n0,
+                                               self.contact_iter)
+            if not converged:  # the point of the last normal
+                c = _rim_point(hubs, axles, radii, n)
+            h = np.asarray(self.terrain.height(c[:, 0], c[:, 1]), dtype=float)
         if np.isfinite(n).all():
             self.n_est[legs] = n
         return c, n, h
@@ -332,18 +437,21 @@ class Contacts:
             c, _, _ = self.disc_contacts(p[missing], R[missing, :, 2], st.radii[missing],
                                          st.legs[missing])
             P[missing] = c
-        planted = dict(zip(new, self.snapped(R[new], p[new])))
+        planted = dict(zip(new, self.snapped(R[new], p[new]))) if new else {}
         for j in new:
             P[j] = planted[j].translation
         if state.normals is not None and not missing and not new:
             N = state.normals.at[st.legs]
             if mode == "rolling":
                 pred = 2.0 * N - state.normals.before[st.legs]
-                self.n_est[st.legs] = pred / np.linalg.norm(pred, axis=1)[:, None]
+                self.n_est[st.legs] = pred / _row_norms(pred)[:, None]
         else:
             N = surface_normal(*self.terrain.gradient(P[:, 0], P[:, 1]))
-        st.M = np.zeros((st.k, 3))
-        st.M[rim] = np.einsum("kji,kj->ki", R[rim], P[rim] - p[rim])
+        if st.k and rim.all():
+            st.M = np.einsum("kji,kj->ki", R, P - p)
+        else:
+            st.M = np.zeros((st.k, 3))
+            st.M[rim] = np.einsum("kji,kj->ki", R[rim], P[rim] - p[rim])
         st.P = P
         if mode == "walking":
             st.RF = np.array([planted[j].rotation if j in planted
@@ -352,7 +460,9 @@ class Contacts:
             st.Dirs = tangent_bases(N)
         else:
             t = cross3(R[:, :, 2], N)
-            t *= (self._sign[st.legs] / np.linalg.norm(t, axis=1))[:, None]
-            st.Dirs = np.stack([t, cross3(N, t)], axis=1)
+            t *= (self._sign[st.legs] / _row_norms(t))[:, None]
+            st.Dirs = np.empty((st.k, 2, 3))
+            st.Dirs[:, 0] = t
+            st.Dirs[:, 1] = cross3(N, t)
         st.target = True
         return st.P

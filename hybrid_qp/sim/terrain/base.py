@@ -8,6 +8,10 @@ Conventions (owned here, followed by every terrain of the package):
 * Inputs are floats or numpy arrays that broadcast together; a scalar input gives a
   ``float`` (a ``(3,)`` normal), an array input an array of the broadcast shape (``(..., 3)``
   normals). :func:`as_xy` and :func:`as_output` implement that rule for subclasses.
+* A hot path querying a few points at a time (the plant's wheel contacts) may ask for a
+  :class:`LocalTerrain` view near them (:meth:`TerrainBase.local`): the same heights and
+  gradients, bit for bit, on Python floats without numpy's per-call cost. A terrain without
+  one (the default) is queried on arrays.
 * Ranges of terrain input (``[terrain]`` tables and grid files): heights and base heights
   ``|h| <= MAX_TERRAIN_HEIGHT = 10`` m, horizontal coordinates and lengths ``|x| <=
   MAX_TERRAIN_EXTENT = 1e4`` m; each kind's module gives its other ranges.
@@ -16,13 +20,14 @@ Conventions (owned here, followed by every terrain of the package):
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["FloatOrArray", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "Terrain", "TerrainBase",
-           "as_output", "as_xy", "surface_normal"]
+__all__ = ["FloatOrArray", "LocalTerrain", "MAX_TERRAIN_EXTENT", "MAX_TERRAIN_HEIGHT", "Terrain",
+           "TerrainBase", "as_output", "as_xy", "surface_normal"]
 
 MAX_TERRAIN_HEIGHT = 10.0
 """Largest ``|height|`` [m] of a grid sample or a base height (a robot walks, not climbs)."""
@@ -83,6 +88,20 @@ def surface_normal(gx: ArrayLike, gy: ArrayLike) -> NDArray[np.float64]:
     return n
 
 
+class LocalTerrain(Protocol):
+    """A terrain near ``k`` given points, evaluated on Python floats
+    (:meth:`TerrainBase.local`): per-point queries of a hot path without numpy's per-call
+    cost, rounding exactly as the terrain's array methods do."""
+
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
+        """``(dh/dx, dh/dy)`` at ``(x, y)``, a point near the given point ``j``."""
+        ...
+
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        """Heights at ``points[j] = (x, y, ...)``, each near the given point ``j``."""
+        ...
+
+
 class TerrainBase(ABC):
     """Base class: subclasses give height and gradient; the normal follows."""
 
@@ -98,3 +117,11 @@ class TerrainBase(ABC):
         """Upward unit surface normal in W: (3,) for scalars, (..., 3) for arrays."""
         gx, gy = self.gradient(x, y)
         return surface_normal(gx, gy)
+
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> LocalTerrain | None:
+        """The terrain within ``reach[j]`` [m] (horizontally) of each finite point ``(x[j],
+        y[j])`` [m] (k,) on Python floats, or ``None`` when it has no such view (the
+        default) or cannot round as its array methods do there: the caller then uses
+        :meth:`height` and :meth:`gradient` on arrays."""
+        return None

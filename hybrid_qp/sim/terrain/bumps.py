@@ -33,6 +33,7 @@ BUMP_SLOPE_FACTOR = 96.0 / (25.0 * math.sqrt(5.0))
 """``max |grad h| = BUMP_SLOPE_FACTOR * |H| / R`` for a triweight bump (about 1.717)."""
 
 _CHUNK = 1 << 20  # max (points x bumps) evaluated at once
+_PAIRWISE = 8  # numpy sums 8 or more terms pairwise, fewer ones in order
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,10 @@ class BumpTerrain(TerrainBase):
         self._h = np.array([b.height for b in self.bumps], dtype=float)
         self._inv_r2 = np.array([1.0 / b.radius**2 for b in self.bumps], dtype=float)
         self._scalar_data = [(b.x, b.y, b.height, 1.0 / b.radius**2) for b in self.bumps]
+        self._radius_list = [b.radius for b in self.bumps]
+        # (x, y, H, -6 H, 1/R^2) per bump, rounded as the array path rounds them
+        self._local_data = [(b.x, b.y, b.height, m, ir2) for b, m, ir2 in
+                            zip(self.bumps, (-6.0 * self._h).tolist(), self._inv_r2.tolist())]
 
     def __repr__(self) -> str:
         return f"BumpTerrain({len(self.bumps)} bumps, base={self.base})"
@@ -128,6 +133,35 @@ class BumpTerrain(TerrainBase):
             if w > 0.0:
                 out.append((dx, dy, w, H, ir2))
         return out
+
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> _LocalBumps | None:
+        """The bumps whose support may come within ``reach[j]`` of each point (see
+        :meth:`TerrainBase.local`): the others add only zeros there. ``None`` when three or
+        more bumps are near a point in a field of eight or more (the array path's pairwise
+        sum could then round differently)."""
+        X, Y, reach_l = x.tolist(), y.tolist(), reach.tolist()
+        if not X:
+            return _LocalBumps([], self.base)
+        # bumps whose support comes near the points' bounding box, then per point
+        r_max = max(reach_l)
+        x0, x1, y0, y1 = min(X), max(X), min(Y), max(Y)
+        cand = []
+        for d, rad in zip(self._local_data, self._radius_list):
+            lim = _lim(rad, r_max)
+            if x0 - lim < d[0] < x1 + lim and y0 - lim < d[1] < y1 + lim:
+                cand.append((d, rad))
+        near: list[list[tuple[float, float, float, float, float]]] = []
+        for px, py, r in zip(X, Y, reach_l):
+            row = []
+            for d, rad in cand:
+                dx, dy, lim = px - d[0], py - d[1], _lim(rad, r)
+                if dx * dx + dy * dy < lim * lim:
+                    row.append(d)
+            near.append(row)
+        if len(self.bumps) >= _PAIRWISE and any(len(nb) > 2 for nb in near):
+            return None
+        return _LocalBumps(near, self.base)
 
     def height(self, x: ArrayLike, y: ArrayLike) -> FloatOrArray:
         if isinstance(x, (float, int, np.floating)) and isinstance(y, (float, int, np.floating)):
@@ -178,3 +212,48 @@ class BumpTerrain(TerrainBase):
             gy[sl] = (c * dy).sum(axis=1)
         return as_output(gx.reshape(xa.shape), scalar), as_output(gy.reshape(xa.shape), scalar)
 
+
+def _lim(radius: float, reach: float) -> float:
+    """A distance [m] beyond which a bump of ``radius`` is 0 for all points within
+    ``reach`` of a point (a hair larger than ``radius + reach``)."""
+    return (radius + reach) * (1.0 + 1e-9) + 1e-9
+
+
+class _LocalBumps:
+    """:class:`~hybrid_qp.sim.terrain.base.LocalTerrain` of a :class:`BumpTerrain`: per
+    point the bumps near it, ``(x, y, H, -6 H, 1/R^2)`` each in bump order. Every term is
+    the array path's arithmetic (``w = 1 - d^2/R^2``, a term where ``w > 0`` or NaN), summed
+    in the same order; ``w^3`` is numpy's power (libm's rounds differently)."""
+
+    def __init__(self, near: list[list[tuple[float, float, float, float, float]]],
+                 base: float) -> None:
+        self.near = near
+        self.base = base
+
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
+        sx = sy = 0.0
+        for cx, cy, _h, m6h, ir2 in self.near[j]:
+            dx, dy = x - cx, y - cy
+            w = 1.0 - (dx * dx + dy * dy) * ir2
+            if not w <= 0.0:
+                c = m6h * w * w * ir2
+                sx += c * dx
+                sy += c * dy
+        return sx, sy
+
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        ws: list[float] = []
+        owners: list[tuple[int, float]] = []
+        for j, pt in enumerate(points):
+            x, y = pt[0], pt[1]
+            for cx, cy, h, _m, ir2 in self.near[j]:
+                dx, dy = x - cx, y - cy
+                w = 1.0 - (dx * dx + dy * dy) * ir2
+                if not w <= 0.0:
+                    ws.append(w)
+                    owners.append((j, h))
+        sums = [0.0] * len(points)
+        if ws:
+            for (j, h), w3 in zip(owners, (np.array(ws) ** 3).tolist()):
+                sums[j] += h * w3
+        return [self.base + v for v in sums]

@@ -5,10 +5,11 @@ TOML keys: ``base`` [m] (default 0), ``|base| <= MAX_TERRAIN_HEIGHT = 10`` m.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hybrid_qp.sim.terrain.base import (
     MAX_TERRAIN_HEIGHT,
@@ -40,6 +41,24 @@ class FlatTerrain(TerrainBase):
         xa, _, scalar = as_xy(x, y)
         z = np.zeros(xa.shape)
         return as_output(z, scalar), as_output(z.copy(), scalar)
+
+    def local(self, x: NDArray[np.float64], y: NDArray[np.float64],
+              reach: NDArray[np.float64]) -> _LocalFlat:
+        """The plane on floats (see :meth:`TerrainBase.local`)."""
+        return _LocalFlat(float(self.z0))
+
+
+@dataclass(frozen=True)
+class _LocalFlat:
+    """:class:`~hybrid_qp.sim.terrain.base.LocalTerrain` of the plane ``z = z0``."""
+
+    z0: float
+
+    def gradient(self, j: int, x: float, y: float) -> tuple[float, float]:
+        return 0.0, 0.0
+
+    def heights(self, points: Sequence[Sequence[float]]) -> list[float]:
+        return [self.z0] * len(points)
 
 
 def flat_from_table(table: TerrainTable) -> FlatTerrain:
