@@ -58,13 +58,21 @@ PARTS = (
 )
 
 
-def profile(scenario: str, formulation: str, duration: float) -> tuple[dict[str, float], int]:
-    """``({label: cumulative seconds}, steps)`` of one profiled run."""
+def profile(scenario: str, formulation: str, duration: float
+            ) -> tuple[dict[str, float], int, dict[str, float]]:
+    """``({label: cumulative seconds}, steps, unprofiled)`` of one profiled run, with
+    ``unprofiled`` the wall time per step [s] and the real-time factor of the same run
+    without the profiler (after the warm-up)."""
     with tempfile.TemporaryDirectory(prefix="hybrid_qp_loop_profile_") as d:
         # the warm-up meets every mode/phase the profiled run meets, so that compiling or
         # loading generated functions (once per process) falls outside the profile
         run_experiment(scenario, formulation, Path(d) / "warm", progress=False,
                        duration=duration)
+        plain = run_experiment(scenario, formulation, Path(d) / "plain", progress=False,
+                               duration=duration).metrics
+        unprofiled = {"wall_per_step_s": plain["wall_time_s"] / plain["n_steps"],
+                      "real_time_factor": plain["real_time_factor"],
+                      "step_time_median_s": plain["step_time_median_s"]}
         prof = cProfile.Profile()
         prof.enable()
         res = run_experiment(scenario, formulation, Path(d) / "run", progress=False,
@@ -78,7 +86,7 @@ def profile(scenario: str, formulation: str, duration: float) -> tuple[dict[str,
         out[label] = max((v[3] for (file, _, name), v in stats.items()
                           if name == fn and file.replace("\\", "/").endswith(suffix)),
                          default=0.0)
-    return out, int(res.metrics["n_steps"])
+    return out, int(res.metrics["n_steps"]), unprofiled
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,14 +96,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=12.0)
     ap.add_argument("--results-md", default=None)
     args = ap.parse_args(argv)
-    parts, steps = profile(args.scenario, args.formulation, args.duration)
+    parts, steps, plain = profile(args.scenario, args.formulation, args.duration)
     total = parts[PARTS[0][0]]
     cmd = "python benchmarks/loop_profile.py " + " ".join(argv if argv is not None
                                                           else sys.argv[1:])
     lines = [f"Command: `{cmd}`  ", f"Machine: {machine()}  ",
-             f"`{args.scenario}` with `{args.formulation}`, {steps} steps under cProfile "
-             "(cumulative time per loop step; indented rows are parts of the row above them; the "
-             "last row's calls fall in several rows above).", "",
+             f"`{args.scenario}` with `{args.formulation}`, {steps} steps. Without the "
+             f"profiler (the same run after a warm-up): {1e6 * plain['wall_per_step_s']:.0f} "
+             f"us per loop step, real-time factor {plain['real_time_factor']:.1f}, control "
+             f"step median {1e6 * plain['step_time_median_s']:.0f} us (metrics.json). Under "
+             "cProfile (cumulative time per loop step; indented rows are parts of the row "
+             "above them; the last row's calls fall in several rows above):", "",
              "| part | per step [us] (profiled) | share of the loop |", "|---|---:|---:|"]
     for label, _, _ in PARTS:
         t = parts[label]
@@ -106,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     md = "\n".join(lines)
     print(md)
     if args.results_md:
-        splice(Path(args.results_md), f"loop_profile:{args.formulation}", md)
+        splice(Path(args.results_md), f"loop_profile:{args.scenario}:{args.formulation}", md)
     return 0
 
 

@@ -177,6 +177,21 @@ class Buffered:
         self._views = [a.reshape((fn.size1_out(k), fn.size2_out(k)), order="F")
                        for k, a in enumerate(self._out)]
 
+    @property
+    def inputs(self) -> list[np.ndarray]:
+        """The flat (column-major) input buffers: write an input in place, then
+        :meth:`evaluate`."""
+        return self._in
+
+    @property
+    def outputs(self) -> list[np.ndarray]:
+        """The flat output buffers, overwritten by each evaluation."""
+        return self._out
+
+    def evaluate(self) -> None:
+        """Evaluate on the input buffers as they are (into the output buffers)."""
+        self._eval()
+
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         for buf, a in zip(self._in, args):
             # the array method, not np.ravel: a ~1 us dispatch per input on the hot path

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from hybrid_qp.engine.compiled import compile_function
+from hybrid_qp.engine.compiled import Buffered, compile_function
 from hybrid_qp.robot.model import KinematicsModel
 from hybrid_qp.sim.plant.contact import E3, NORMAL_TOL
 from hybrid_qp.sim.terrain import Terrain
@@ -101,19 +101,13 @@ class _DiscPass:
 
     def __init__(self, k: int) -> None:
         self.k = k
-        self.fn = compile_function(disc_pass_function(k), f"disc lowest points ({k} discs)")
-        fn = self.fn
-        self._in = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
-        self._out = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
-        self._buf, self._eval = fn.buffer()
-        for i, a in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        for i, a in enumerate(self._out):
-            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        self.n, self.gx, self.gy, o, a, self.radii, one = self._in
+        self.fn = Buffered(compile_function(disc_pass_function(k),
+                                            f"disc lowest points ({k} discs)"))
+        self._eval = self.fn.evaluate
+        self.n, self.gx, self.gy, o, a, self.radii, one = self.fn.inputs
         one[0] = 1.0
         self.hubs, self.axles = (v.reshape((k, 3), order="F") for v in (o, a))
-        self.nn, self.change, self.c = self._out
+        self.nn, self.change, self.c = self.fn.outputs
 
     def lowest_points(self, terrain: Terrain, hubs: np.ndarray, axles: np.ndarray,
                       radii: np.ndarray) -> np.ndarray:
