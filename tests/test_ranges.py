@@ -11,6 +11,7 @@ line on stderr, nothing written outside ``tmp_path``).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -301,14 +302,23 @@ def _load(kind: str, path: Path) -> object:
     return loaders[kind](path)
 
 
+_SKIP_DIRS = frozenset({".git", "__pycache__", ".hypothesis"})
+
+
 def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
-    """``relative path -> (size, mtime_ns)`` of every file under ``root`` (caches excluded)."""
+    """``relative path -> (size, mtime_ns)`` of every file under ``root``; caches and virtual
+    environments (a directory holding ``pyvenv.cfg``: CI's ``.venv`` in the clone, the PlaCo
+    venv) are not walked: nothing writes there, and walking them took seconds per snapshot."""
     out = {}
-    for p in root.rglob("*"):
-        rel = p.relative_to(root)
-        if p.is_file() and not {".git", "__pycache__", ".hypothesis"} & set(rel.parts):
-            st = p.stat()
-            out[str(rel)] = (st.st_size, st.st_mtime_ns)
+    for dirpath, dirnames, filenames in os.walk(root):
+        here = Path(dirpath)
+        dirnames[:] = [d for d in dirnames
+                       if d not in _SKIP_DIRS and not (here / d / "pyvenv.cfg").exists()]
+        for name in filenames:
+            p = here / name
+            if p.is_file():
+                st = p.stat()
+                out[str(p.relative_to(root))] = (st.st_size, st.st_mtime_ns)
     return out
 
 
