@@ -6,12 +6,14 @@ run that compiles or loads the generated functions) with the runner's calls of
 * ``build_reference`` (the reference ``Y'``, ``E``; it includes its own contact clearances),
 * ``leg_clearance`` (the row's logged clearances of the new state),
 * ``gait.at`` (walking steps), ``support_plane_attitude`` (the switching criterion),
-* ``path.progress_time`` (walking steps), ``leg_end_poses`` (the runner's two per step)
+* ``path.progress_time`` (walking steps)
 
 wrapped by a timer (outermost calls only: a call made inside another timed one counts in
 that one). Prints, over the recorded steps of each mode, the median time per call of each
 and the median per step of their sum [us]. The wrapping names exist before and after the
-reference's optimisation, so the figures are comparable across commits (same machine).
+reference's optimisation, so the figures are comparable across commits (same machine); the
+runner's leg-end positions are no longer the reference's (``KinematicsModel.frame_positions``
+since the monitoring's rewrite) and are not timed here.
 
 Usage::
 
@@ -34,7 +36,7 @@ from hybrid_qp.sim import runner
 from hybrid_qp.sim.gait import CrawlGait
 from hybrid_qp.sim.scenario import load_scenario
 
-RUNNER_NAMES = ("build_reference", "leg_clearance", "support_plane_attitude", "leg_end_poses")
+RUNNER_NAMES = ("build_reference", "leg_clearance", "support_plane_attitude")
 
 
 class StepTimer:
@@ -107,7 +109,7 @@ def report(timer: StepTimer) -> str:
     names = sorted({n for s in timer.steps for n in s})
     lines = []
     # a step's entries are the calls after its control step: the row's clearance, then the
-    # next step's poses, gait and criterion, then the next control step's reference
+    # next step's gait and criterion, then the next control step's reference
     for mode in ("rolling", "walking"):
         idx = [i for i, m in enumerate(timer.modes[:-1]) if m == mode]
         if not idx:

@@ -83,7 +83,7 @@ def test_kept_poses_follow_the_state(sim: Simulation) -> None:
     m = sim.model
     for seed in range(3):
         T, qj = _state(sim, seed)
-        for _ in range(2):  # the second call returns the kept poses
+        for _ in range(2):  # a second call at the same state gives the same poses
             poses = leg_end_poses(m, qj, T)
             for li, P in zip(m.legs, poses):
                 assert np.array_equal(P.homogeneous,

@@ -98,7 +98,7 @@ from hybrid_qp.control.rows import (
 from hybrid_qp.control.solvers import QPProblem, QPSolution, make_solver
 from hybrid_qp.control.solvers.condensed import CondensedQP, condense_sx
 from hybrid_qp.control.solvers.direct_interface import DirectSolver
-from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP, stacked_of
+from hybrid_qp.control.solvers.stacked import STACKED_INF, StackedQP, refreshed, stacked_of
 from hybrid_qp.engine.compiled import Buffered
 from hybrid_qp.engine.generated import GeneratedEngine
 from hybrid_qp.exceptions import HybridQPError
@@ -453,16 +453,13 @@ class QPController:
         if copy:
             H, c, CT, upper, lower, lower_res, A, T_b, bands = (
                 x.copy(order="F") for x in (H, c, CT, upper, lower, lower_res, A, T_b, bands))
-            prob = StackedQP(H.T, c[:, 0], CT.T, upper[:, 0], lower[:, 0], lower_res[:, 0],
-                             n_eq).problem(ineq)
-        else:  # views of the same buffers every call: the problem made once per function
-            held = self._views.get(id(out))
-            if held is None or held[0] is not out:
-                held = (out, StackedQP(H.T, c[:, 0], CT.T, upper[:, 0], lower[:, 0],
-                                       lower_res[:, 0], n_eq).problem(ineq))
+        held = None if copy else self._views.get(id(out))
+        if held is None or held[0] is not out:
+            held = (out, StackedQP(H.T, c[:, 0], CT.T, upper[:, 0], lower[:, 0],
+                                   lower_res[:, 0], n_eq).problem(ineq))
+            if not copy:  # views of the same buffers every call: made once per function
                 self._views[id(out)] = held
-            prob = held[1]
-            prob._cache = {"stacked": prob._cache["stacked"]}  # no other adapter's copies
+        prob = refreshed(held[1])
         s = stats[:, 0].tolist()
         extras = {"objective": s[0], "margin": s[2], "Lambda_to": s[1],
                   "null_space_norm": s[3], "null_space_tip_norm": s[5], "tip_rate": s[4]}
@@ -631,7 +628,7 @@ class _RowNames:
                     out.append(f"{self.bound_labels[k]}:{'upper' if up[k] else 'lower'}")
         if prob.G is not None and prob.h is not None and x is not None:
             st = stacked_of(prob)  # its residual may have evaluated G x at this x already
-            Gx = st.rows_at(x, prob.G.shape[0]) if st is not None else None
+            Gx = st.rows_at(x) if st is not None else None
             near = (prob.G @ x if Gx is None else Gx) - prob.h > -ACTIVE_TOL
             if _count(near):
                 out += [self.row_names[k] for k in near.nonzero()[0].tolist()]

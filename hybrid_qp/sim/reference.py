@@ -85,22 +85,9 @@ class ReferenceContext:
     arm_tasks: dict[str, ArmTask] = field(default_factory=dict)
 
 
-_POSES: list[tuple[object, bytes, bytes, bytes, list[pin.SE3]]] = []  # the last call's
-
-
 def leg_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:
-    """World poses of every leg's end frame (``model.legs`` order; do not modify them).
-
-    The last call's poses are kept: a call with the same model, ``qj`` and ``T_world_B``
-    (bit for bit; the runner asks for the poses of each state twice) returns them again.
-    """
-    key = (np.asarray(qj, dtype=float).tobytes(), T_world_B.translation.tobytes(),
-           T_world_B.rotation.tobytes())
-    if _POSES and _POSES[0][0] is model and _POSES[0][1:4] == key:
-        return list(_POSES[0][4])
-    poses = [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.legs]
-    _POSES[:] = [(model, *key, poses)]
-    return list(poses)
+    """World poses of every leg's end frame (``model.legs`` order)."""
+    return [model.frame_pose(li.end_frame, qj, T_world_B) for li in model.legs]
 
 
 def arm_end_poses(model: KinematicsModel, qj: np.ndarray, T_world_B: pin.SE3) -> list[pin.SE3]:

@@ -298,11 +298,3 @@ class DirectSolver(QPSolver):
                             iterations=int(info.get("iterations", 0)) if info else None,
                             extras={"exit_flag": flag, "condensed": True, "warm_start": start})
         return self._finish(problem, res, time.perf_counter() - t0)
-        flag = int(flag)
-        success = flag > 0
-        res = BackendResult(x=cond.expand(np.asarray(xi, dtype=float)) if success else None,
-                            success=success, status=EXIT_FLAGS.get(flag, f"exit flag {flag}"),
-                            iterations=int(info.get("iterations", 0)) if info else None,
-                            extras={"exit_flag": flag, "condensed": True,
-                                    "warm_start": "none" if warm_start is None else "passed"})
-        return self._finish(problem, res, time.perf_counter() - t0)

@@ -24,7 +24,7 @@ import numpy as np
 
 from hybrid_qp.control.solvers.problem import QPProblem
 
-__all__ = ["STACKED_INF", "StackedQP", "stacked_of"]
+__all__ = ["STACKED_INF", "StackedQP", "refreshed", "stacked_of"]
 
 STACKED_INF = 1e30
 """DAQP's "no bound" (an equality row's unused lower side)."""
@@ -85,16 +85,22 @@ class StackedQP:
         r = float(_max(t))
         return r if 0.0 <= r < np.inf else (0.0 if r < 0.0 else np.inf)
 
-
-    def rows_at(self, x: np.ndarray, m_in: int) -> np.ndarray | None:
-        """``G x`` (m_in,) as :meth:`primal_residual` last evaluated it, when that was at
-        this very array ``x`` (else None: compute it)."""
+    def rows_at(self, x: np.ndarray) -> np.ndarray | None:
+        """``G x`` (the inequality rows) as :meth:`primal_residual` last evaluated it, when
+        that was at this very array ``x`` (else None: compute it)."""
         at = self._at
         if at is None or at[0] is not x:
             return None
-        return at[1][at[1].shape[0] - m_in:]
+        return at[1][self.n + self.m_eq:]
 
 
 def stacked_of(problem: QPProblem) -> StackedQP | None:
     """The stacked form a problem's maker attached (:meth:`StackedQP.problem`), or None."""
     return problem._cache.get("stacked")
+
+
+def refreshed(problem: QPProblem) -> QPProblem:
+    """``problem`` (views of a :class:`StackedQP` whose arrays were rewritten in place)
+    with every other adapter's converted copies dropped from its cache."""
+    problem._cache = {"stacked": problem._cache["stacked"]}
+    return problem
